@@ -1,0 +1,82 @@
+"""The robot as the pipeline sees it.
+
+`RobotIO` is the one seam between the robot brain (`app.pipeline`) and a body: the MuJoCo
+`Simulator` implements it, and the pipeline's unit tests use small fakes. Nothing in the
+pipeline may reach past it into the simulator's ground truth, except where a scenario says a
+detection is injected (the oracle detector is given the anomaly list explicitly, not the sim).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Pose2D:
+    """Planar pose in world metres and radians (x east, y north, yaw counter-clockwise from +x)."""
+
+    x: float
+    y: float
+    yaw: float
+
+
+@dataclass(frozen=True)
+class ImuReading:
+    """Orientation quaternion (w, x, y, z), gyro (rad/s, body frame), accelerometer (m/s^2)."""
+
+    quat: tuple[float, float, float, float]
+    gyro: tuple[float, float, float]
+    accel: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class LidarScan:
+    """One planar scan: ray angles in the body frame, ranges in metres (max_range = no hit)."""
+
+    angles: np.ndarray
+    ranges: np.ndarray
+    max_range: float
+    sim_time: float
+
+
+@dataclass(frozen=True)
+class Contacts:
+    """Contact sensors: bumper pressed, and per-wheel floor contact (left, right)."""
+
+    bumper: bool
+    wheels_on_floor: tuple[bool, bool]
+
+
+@runtime_checkable
+class RobotIO(Protocol):
+    """What the pipeline may read from and command to a robot body."""
+
+    @property
+    def sim_time(self) -> float:
+        """Seconds of simulated time since the run started (the pipeline's only clock)."""
+        ...
+
+    def pose(self) -> Pose2D:
+        """Current planar pose (from the localisation source: the sim pose, optionally noisy)."""
+        ...
+
+    def set_body_velocity(self, v: float, w: float) -> None:
+        """Command forward speed v (m/s) and yaw rate w (rad/s); held until changed."""
+        ...
+
+    def stop(self) -> None:
+        """Command zero velocity."""
+        ...
+
+    def imu(self) -> ImuReading: ...
+
+    def lidar(self) -> LidarScan: ...
+
+    def contacts(self) -> Contacts: ...
+
+    def odometry(self) -> tuple[float, float]:
+        """Accumulated wheel travel (left, right) in metres, from the wheel encoders."""
+        ...

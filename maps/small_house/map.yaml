@@ -1,0 +1,9 @@
+image: map.pgm
+mode: trinary
+resolution: 0.05
+origin: [0.0, 0.0, 0.0]
+negate: 0
+occupied_thresh: 0.65
+free_thresh: 0.196
+cell_size: 0.35
+dock: [1.575, 1.225]
