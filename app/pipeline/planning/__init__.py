@@ -1,0 +1,1 @@
+"""Coverage planner internals; the public interface is `app.pipeline.planner`."""
