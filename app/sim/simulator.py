@@ -1,0 +1,698 @@
+"""The MuJoCo simulator: one vacuum in a world built from a GridMap.
+
+`Simulator` implements `app.pipeline.robot_io.RobotIO` (the only way the pipeline drives it) and
+adds what tests, the run owner and the viewer need: stepping, wheel-speed commands, ground-truth
+accessors, anomalies added and removed while running, and `right_robot()`.
+
+Only the thread that steps a `Simulator` may call any of its methods: MuJoCo kills the process
+if MjData is touched during `mj_step` (DESIGN.md section 2). Anomalies are inserted by editing
+the live `MjSpec` and `spec.recompile(model, data)`, which keeps the state bit-for-bit.
+
+Entanglement model (a cable in the brush roll): the sensor-only `brush` geom under the front of
+the belly detects real contacts with a cable (no forces: margin == gap). Such a contact while the
+robot drives forward at least `jam_min_speed` means the cable was run over and drawn under the
+belly, so the brush jams: the pre-allocated `connect` equality pins the brush point to the world
+and the robot cannot make progress. Pushing a cable slowly with the front bevel does not jam
+(the cable stays ahead of the brush, and below that speed a real brush roll clears it).
+`release_entanglement()` (what a recovery does once the cable is handled), `right_robot()` (a
+person lifting the robot) or removing that cable frees it; the brush re-arms once it has been
+clear of every cable for `JAM_REARM_S`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from app.maps import GridMap
+from app.pipeline.robot_io import Contacts, ImuReading, LidarScan, Pose2D
+from app.sim import anomalies as anomaly_geometry
+from app.sim import constants as names
+from app.sim.anomalies import ActiveAnomaly, AnomalySpec, Cable, DoorThreshold, Flip
+from app.sim.robot import VacuumParams, add_vacuum
+from app.sim.world import WallBox, add_world, wall_boxes
+
+TIMESTEP = 0.002
+"""Physics step, seconds (implicitfast)."""
+BRUSH_CHECK_STEPS = 5
+"""While a cable is present the brush is checked every 10 ms (3 mm of travel at cruise)."""
+JAM_REARM_S = 0.5
+"""After a release the brush ignores cables until it has been clear of them this long."""
+WHEEL_TOUCH_N = 0.05
+"""A wheel touch-sensor force above this (N) counts as the wheel being on the floor."""
+BUMPER_TOUCH_N = 0.5
+
+
+@dataclass(frozen=True)
+class SimSnapshot:
+    """Immutable ground-truth view of the simulation after a step (for the run's snapshot)."""
+
+    sim_time: float
+    pose: Pose2D
+    velocity: tuple[float, float]
+    tilt: float
+    wheels_on_floor: tuple[bool, bool]
+    bumper: bool
+    jammed: bool
+    anomalies: tuple[ActiveAnomaly, ...] = field(default=())
+
+
+@dataclass
+class _Ids:
+    """Ids and addresses resolved from names after every compile."""
+
+    robot_body: int
+    root_qpos: int
+    root_dof: int
+    hinge_qpos: tuple[int, int]
+    hinge_dof: tuple[int, int]
+    slide_qpos: tuple[int, int]
+    slide_dof: tuple[int, int]
+    motors: tuple[int, int]
+    brush_geom: int
+    brush_site: int
+    lidar_site: int
+    jam_eq: int
+    sensor: dict[str, slice]
+    robot_dofs: np.ndarray
+    flexes: dict[str, int]
+
+    @classmethod
+    def resolve(cls, model: mujoco.MjModel) -> _Ids:
+        joint = model.joint
+        root = joint(names.ROBOT_FREEJOINT)
+        hinges = [joint(names.WHEEL_HINGE.format(side=s)) for s in names.WHEEL_SIDES]
+        slides = [joint(names.WHEEL_SLIDE.format(side=s)) for s in names.WHEEL_SIDES]
+        sensor = {}
+        for i in range(model.nsensor):
+            adr, dim = int(model.sensor_adr[i]), int(model.sensor_dim[i])
+            sensor[model.sensor(i).name] = slice(adr, adr + dim)
+        root_dof = int(root.dofadr[0])
+        dofs = [root_dof + k for k in range(6)]
+        dofs += [int(j.dofadr[0]) for j in hinges + slides]
+        return cls(
+            robot_body=model.body(names.ROBOT_BODY).id,
+            root_qpos=int(root.qposadr[0]),
+            root_dof=root_dof,
+            hinge_qpos=tuple(int(j.qposadr[0]) for j in hinges),
+            hinge_dof=tuple(int(j.dofadr[0]) for j in hinges),
+            slide_qpos=tuple(int(j.qposadr[0]) for j in slides),
+            slide_dof=tuple(int(j.dofadr[0]) for j in slides),
+            motors=tuple(
+                model.actuator(names.WHEEL_MOTOR.format(side=s)).id for s in names.WHEEL_SIDES
+            ),
+            brush_geom=model.geom(names.BRUSH_GEOM).id,
+            brush_site=model.site(names.BRUSH_SITE).id,
+            lidar_site=model.site(names.LIDAR_SITE).id,
+            jam_eq=model.equality(names.JAM_EQUALITY).id,
+            sensor=sensor,
+            robot_dofs=np.asarray(dofs, dtype=int),
+            flexes={
+                mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_FLEX, i): i for i in range(model.nflex)
+            },
+        )
+
+
+@dataclass
+class _Record:
+    """Book-keeping for one active anomaly."""
+
+    active: ActiveAnomaly
+    body_names: tuple[str, ...] = ()
+    mesh_names: tuple[str, ...] = ()
+    flex_name: str | None = None
+    frame_name: str | None = None
+    flip_end_step: int | None = None
+    flip_torque: np.ndarray | None = None
+
+
+class Simulator:
+    """A MuJoCo robot vacuum in a world built from `grid`, spawned on the dock facing +x.
+
+    Deterministic: the same map, seed and command sequence give a bit-identical trajectory. The
+    seed drives the sensor noise (lidar ranges, optional pose noise).
+    """
+
+    def __init__(
+        self,
+        grid: GridMap,
+        seed: int = 0,
+        *,
+        params: VacuumParams | None = None,
+        lidar_hz: float = 10.0,
+        lidar_rays: int = 180,
+        lidar_range: float = 8.0,
+        lidar_noise_std: float = 0.005,
+        pose_noise_std: float = 0.0,
+        jam_min_speed: float = 0.2,
+        wall_height: float = 0.4,
+        start: Pose2D | None = None,
+    ) -> None:
+        if lidar_rays < 1:
+            raise ValueError(f"lidar_rays must be >= 1, got {lidar_rays}")
+        if lidar_hz <= 0:
+            raise ValueError(f"lidar_hz must be > 0, got {lidar_hz}")
+        self.grid = grid
+        self.seed = seed
+        self.params = params or VacuumParams()
+        self.lidar_period = 1.0 / lidar_hz
+        self.lidar_range = lidar_range
+        self.lidar_noise_std = lidar_noise_std
+        self.pose_noise_std = pose_noise_std
+        self.jam_min_speed = jam_min_speed
+        self._rng = np.random.default_rng(seed)
+
+        self.walls: tuple[WallBox, ...] = tuple(wall_boxes(grid, height=wall_height))
+        spec = mujoco.MjSpec()
+        spec.modelname = f"vacuum_{grid.name}"
+        spec.option.timestep = TIMESTEP
+        spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+        # Sleeping lets a resting cable cost almost nothing; the robot itself never sleeps.
+        spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
+        add_world(spec, grid, list(self.walls))
+        if start is None:
+            x, y = grid.cell_to_world(grid.dock)
+            start = Pose2D(x, y, 0.0)
+        add_vacuum(spec, self.params, (start.x, start.y, 0.0))
+        robot = spec.body(names.ROBOT_BODY)
+        robot.quat = [math.cos(start.yaw / 2), 0.0, 0.0, math.sin(start.yaw / 2)]
+        robot.sleep = mujoco.mjtSleepPolicy.mjSLEEP_NEVER
+        self._spec = spec
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self._ids = _Ids.resolve(self.model)
+        # Suspension starts at its rest travel so the first steps do not bounce.
+        for adr in self._ids.slide_qpos:
+            self.data.qpos[adr] = self.params.rest_travel
+        mujoco.mj_forward(self.model, self.data)
+
+        self._steps = 0
+        self._wheel_cmd = (0.0, 0.0)
+        self._encoder_zero = self._hinge_angles()
+        self._records: dict[int, _Record] = {}
+        self._next_id = 1
+        self._jammed = False
+        self._jam_anchor: np.ndarray | None = None
+        self._jam_cable: int | None = None
+        self._rearm_clear_steps: int | None = None
+        self._scan: LidarScan | None = None
+        self._scan_step = -(10**9)
+        angles = np.linspace(-math.pi, math.pi, lidar_rays, endpoint=False)
+        self._ray_angles = angles
+        self._ray_dirs_body = np.column_stack(
+            [np.cos(angles), np.sin(angles), np.zeros_like(angles)]
+        )
+        self._ray_geomid = np.zeros(lidar_rays, dtype=np.int32)
+        self._ray_dist = np.zeros(lidar_rays, dtype=np.float64)
+        self._geomgroup = np.asarray(names.LIDAR_GEOMGROUP, dtype=np.uint8)
+
+    # -- RobotIO ---------------------------------------------------------------------------------
+    @property
+    def sim_time(self) -> float:
+        return self._steps * TIMESTEP
+
+    def pose(self) -> Pose2D:
+        """The localisation pose: ground truth plus optional seeded noise."""
+        true = self.true_pose()
+        if self.pose_noise_std <= 0:
+            return true
+        dx, dy, dyaw = self._rng.normal(0.0, self.pose_noise_std, 3)
+        return Pose2D(true.x + dx, true.y + dy, _wrap(true.yaw + dyaw))
+
+    def set_body_velocity(self, v: float, w: float) -> None:
+        """Forward speed v (m/s) and yaw rate w (rad/s) via the differential-drive wheel speeds."""
+        b = self.params.half_track
+        self.set_wheel_speeds(v - w * b, v + w * b)
+
+    def stop(self) -> None:
+        self.set_wheel_speeds(0.0, 0.0)
+
+    def imu(self) -> ImuReading:
+        s, d = self._ids.sensor, self.data.sensordata
+        quat = d[s[names.SENSOR_QUAT]]
+        gyro = d[s[names.SENSOR_GYRO]]
+        accel = d[s[names.SENSOR_ACCEL]]
+        return ImuReading(
+            quat=(float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3])),
+            gyro=(float(gyro[0]), float(gyro[1]), float(gyro[2])),
+            accel=(float(accel[0]), float(accel[1]), float(accel[2])),
+        )
+
+    def lidar(self) -> LidarScan:
+        """The latest scan; a new one is cast (lazily) when the last is a lidar period old."""
+        period_steps = round(self.lidar_period / TIMESTEP)
+        if self._scan is None or self._steps - self._scan_step >= period_steps:
+            self._scan = self._cast_scan()
+            self._scan_step = self._steps
+        return self._scan
+
+    def contacts(self) -> Contacts:
+        return Contacts(bumper=self.bumper(), wheels_on_floor=self.wheel_contacts())
+
+    def odometry(self) -> tuple[float, float]:
+        """Accumulated wheel travel (left, right), metres, from the wheel encoders."""
+        s, d = self._ids.sensor, self.data.sensordata
+        r = self.params.wheel_radius
+        travel = []
+        for side, zero in zip(names.WHEEL_SIDES, self._encoder_zero, strict=True):
+            angle = float(d[s[names.SENSOR_ENCODER.format(side=side)]][0])
+            travel.append((angle - zero) * r)
+        return (travel[0], travel[1])
+
+    # -- commands and stepping -------------------------------------------------------------------
+    def set_wheel_speeds(self, left: float, right: float) -> None:
+        """Tyre speeds (m/s) of the left and right wheel, clipped to the motor's range."""
+        limit = self.params.max_wheel_speed
+        left = float(np.clip(left, -limit, limit))
+        right = float(np.clip(right, -limit, limit))
+        self._wheel_cmd = (left, right)
+        self._apply_controls()
+
+    def step(self, n: int = 1) -> None:
+        """Advance `n` physics steps of 2 ms."""
+        if n < 0:
+            raise ValueError(f"step count must be >= 0, got {n}")
+        remaining = n
+        while remaining > 0:
+            chunk = remaining
+            flip_ends = [
+                rec.flip_end_step for rec in self._records.values() if rec.flip_end_step is not None
+            ]
+            if flip_ends:
+                chunk = min(chunk, max(1, min(flip_ends) - self._steps))
+            watch_brush = self._brush_watch_needed()
+            if watch_brush:
+                chunk = min(chunk, BRUSH_CHECK_STEPS)
+            mujoco.mj_step(self.model, self.data, chunk)
+            self._steps += chunk
+            remaining -= chunk
+            if flip_ends:
+                self._update_flips()
+            if watch_brush:
+                self._check_brush(chunk)
+
+    # -- ground truth and extra sensors ------------------------------------------------------------
+    def true_pose(self) -> Pose2D:
+        """Ground-truth planar pose, from the current state (not the last step's kinematics)."""
+        q = self.data.qpos[self._ids.root_qpos : self._ids.root_qpos + 7]
+        w, x, y, z = (float(v) for v in q[3:7])
+        # Heading of the body x axis: stays meaningful when the robot lies on its back.
+        yaw = math.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
+        return Pose2D(float(q[0]), float(q[1]), yaw)
+
+    def position(self) -> np.ndarray:
+        """World position (x, y, z) of the body origin (on the floor under the axle at rest)."""
+        adr = self._ids.root_qpos
+        return self.data.qpos[adr : adr + 3].copy()
+
+    def _rotation(self) -> np.ndarray:
+        adr = self._ids.root_qpos
+        mat = np.zeros(9)
+        mujoco.mju_quat2Mat(mat, self.data.qpos[adr + 3 : adr + 7])
+        return mat.reshape(3, 3)
+
+    def body_velocity(self) -> tuple[float, float]:
+        """Ground-truth forward speed (m/s, along the heading) and yaw rate (rad/s)."""
+        dof = self._ids.root_dof
+        lin = self.data.qvel[dof : dof + 3]
+        ang_local = self.data.qvel[dof + 3 : dof + 6]
+        rot = self._rotation()
+        heading = rot[:, 0]
+        forward = float(np.dot(lin[:2], heading[:2]) / max(np.linalg.norm(heading[:2]), 1e-9))
+        yaw_rate = float((rot @ ang_local)[2])
+        return forward, yaw_rate
+
+    def robot_qvel(self) -> np.ndarray:
+        """All robot velocities: free joint (6), wheel spins (2), suspensions (2)."""
+        return self.data.qvel[self._ids.robot_dofs].copy()
+
+    def tilt(self) -> float:
+        """Angle (rad) between the body z axis and world up: 0 upright, pi upside down."""
+        quat = self.data.sensordata[self._ids.sensor[names.SENSOR_QUAT]]
+        qx, qy = float(quat[1]), float(quat[2])
+        return math.acos(float(np.clip(1.0 - 2.0 * (qx * qx + qy * qy), -1.0, 1.0)))
+
+    def wheel_contacts(self) -> tuple[bool, bool]:
+        """Whether each wheel (left, right) touches the floor or anything under it."""
+        s, d = self._ids.sensor, self.data.sensordata
+        out = [
+            float(d[s[names.SENSOR_WHEEL_TOUCH.format(side=side)]][0]) > WHEEL_TOUCH_N
+            for side in names.WHEEL_SIDES
+        ]
+        return (out[0], out[1])
+
+    def suspension_travel(self) -> tuple[float, float]:
+        """Suspension position (m) of each wheel; negative is extended (wheel dropping)."""
+        s, d = self._ids.sensor, self.data.sensordata
+        out = [
+            float(d[s[names.SENSOR_SUSPENSION.format(side=side)]][0]) for side in names.WHEEL_SIDES
+        ]
+        return (out[0], out[1])
+
+    def wheel_drop(self) -> tuple[bool, bool]:
+        """Wheel-drop switches: the suspension is (nearly) at full extension."""
+        lowest = self.params.suspension_range[0] + 0.0005
+        left, right = self.suspension_travel()
+        return (left <= lowest, right <= lowest)
+
+    def bumper(self) -> bool:
+        d = self.data.sensordata[self._ids.sensor[names.SENSOR_BUMPER]]
+        return float(d[0]) > BUMPER_TOUCH_N
+
+    def robot_contacts_with(self, anomaly_id: int) -> set[str]:
+        """Ground truth: names of the robot geoms touching an anomaly (threshold or cable)."""
+        record = self._records.get(anomaly_id)
+        if record is None:
+            raise KeyError(f"no active anomaly with id {anomaly_id}")
+        m, d = self.model, self.data
+        ncon = d.ncon
+        if ncon == 0:
+            return set()
+        geoms = d.contact.geom[:ncon]
+        flexes = d.contact.flex[:ncon]
+        active = d.contact.exclude[:ncon] == 0
+        anomaly_bodies = {m.body(name).id for name in record.body_names}
+        flex_id = self._ids.flexes.get(record.flex_name or "")
+        robot_root = self._ids.robot_body
+        out: set[str] = set()
+        for k in np.flatnonzero(active):
+            for side in (0, 1):
+                g, other_g, other_f = geoms[k, side], geoms[k, 1 - side], flexes[k, 1 - side]
+                if g < 0 or m.body_rootid[m.geom_bodyid[g]] != robot_root:
+                    continue
+                hits_flex = flex_id is not None and other_f == flex_id
+                hits_body = other_g >= 0 and int(m.geom_bodyid[other_g]) in anomaly_bodies
+                if hits_flex or hits_body:
+                    out.add(m.geom(g).name)
+        return out
+
+    @property
+    def jammed(self) -> bool:
+        """Ground truth: the brush is jammed on a cable. The pipeline must never read this."""
+        return self._jammed
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo warning counters that are non-zero, by warning name."""
+        out = {}
+        for i, w in enumerate(self.data.warning):
+            if w.number:
+                out[mujoco.mjtWarning(i).name] = int(w.number)
+        return out
+
+    def snapshot(self) -> SimSnapshot:
+        return SimSnapshot(
+            sim_time=self.sim_time,
+            pose=self.true_pose(),
+            velocity=self.body_velocity(),
+            tilt=self.tilt(),
+            wheels_on_floor=self.wheel_contacts(),
+            bumper=self.bumper(),
+            jammed=self._jammed,
+            anomalies=tuple(self.anomalies()),
+        )
+
+    # -- anomalies -------------------------------------------------------------------------------
+    def add_anomaly(self, spec: AnomalySpec) -> int:
+        """Insert an anomaly now; returns its id. Raises ValueError (sim unchanged) on bad input."""
+        anomaly_id = self._next_id
+        if isinstance(spec, DoorThreshold):
+            record = self._add_threshold(anomaly_id, spec)
+        elif isinstance(spec, Cable):
+            record = self._add_cable(anomaly_id, spec)
+        elif isinstance(spec, Flip):
+            record = self._add_flip(anomaly_id, spec)
+        else:
+            raise ValueError(f"unknown anomaly spec {spec!r}")
+        self._next_id += 1
+        self._records[anomaly_id] = record
+        return anomaly_id
+
+    def remove_anomaly(self, anomaly_id: int) -> None:
+        """Take an anomaly out now. A flip only stops its torque (the robot stays as it is);
+        removing the cable that jams the brush takes it out of the brush too (released)."""
+        record = self._records.get(anomaly_id)
+        if record is None:
+            raise KeyError(f"no active anomaly with id {anomaly_id}")
+        del self._records[anomaly_id]
+        if self._jammed and self._jam_cable == anomaly_id:
+            self.release_entanglement()
+        if record.flip_torque is not None:
+            self._apply_flip_torques()
+        if record.body_names or record.mesh_names or record.flex_name:
+            # The flex goes first: deleting its vertex bodies would take it along silently.
+            if record.flex_name is not None:
+                for equality in list(self._spec.equalities):
+                    # The cable's edge-length constraints name the flex.
+                    if equality.name1 == record.flex_name:
+                        self._spec.delete(equality)
+                self._spec.delete(self._spec.flex(record.flex_name))
+            for body_name in record.body_names:
+                self._spec.delete(self._spec.body(body_name))
+            if record.frame_name is not None:
+                self._spec.delete(self._spec.frame(record.frame_name))
+            for mesh_name in record.mesh_names:
+                self._spec.delete(self._spec.mesh(mesh_name))
+            self._recompile()
+
+    def anomalies(self) -> list[ActiveAnomaly]:
+        """Active anomalies; a cable comes with its current vertex positions."""
+        out = []
+        for record in self._records.values():
+            active = record.active
+            if record.flex_name is not None:
+                flex = self._ids.flexes[record.flex_name]
+                adr, num = int(self.model.flex_vertadr[flex]), int(self.model.flex_vertnum[flex])
+                vertices = self.data.flexvert_xpos[adr : adr + num].copy()
+                active = ActiveAnomaly(
+                    id=active.id,
+                    spec=active.spec,
+                    added_at=active.added_at,
+                    strip=active.strip,
+                    vertices=vertices,
+                )
+            out.append(active)
+        return out
+
+    def release_entanglement(self) -> bool:
+        """Free a jammed brush (the cable has been dealt with); returns whether it was jammed."""
+        was = self._jammed
+        if was:
+            self._jammed = False
+            self._jam_anchor = None
+            self._jam_cable = None
+            self.data.eq_active[self._ids.jam_eq] = 0
+            self._rearm_clear_steps = 0
+        return was
+
+    def right_robot(self) -> None:
+        """What a person does when asked to set the robot upright: lift it, set it down upright
+        where it is (same x, y and heading), at rest. Lifting it also pulls any cable out of the
+        brush and ends a flip."""
+        pose = self.true_pose()
+        ids, d = self._ids, self.data
+        for anomaly_id in [k for k, r in self._records.items() if isinstance(r.active.spec, Flip)]:
+            del self._records[anomaly_id]
+        self._apply_flip_torques()
+        self.release_entanglement()
+        q = ids.root_qpos
+        d.qpos[q : q + 3] = [pose.x, pose.y, 0.002]
+        d.qpos[q + 3 : q + 7] = [math.cos(pose.yaw / 2), 0.0, 0.0, math.sin(pose.yaw / 2)]
+        for adr in ids.slide_qpos:
+            d.qpos[adr] = self.params.rest_travel
+        d.qvel[ids.robot_dofs] = 0.0
+        mujoco.mj_forward(self.model, d)
+
+    # -- internals -------------------------------------------------------------------------------
+    def _hinge_angles(self) -> tuple[float, float]:
+        s, d = self._ids.sensor, self.data.sensordata
+        out = [float(d[s[names.SENSOR_ENCODER.format(side=side)]][0]) for side in names.WHEEL_SIDES]
+        return (out[0], out[1])
+
+    def _apply_controls(self) -> None:
+        r = self.params.wheel_radius
+        for motor, speed in zip(self._ids.motors, self._wheel_cmd, strict=True):
+            self.data.ctrl[motor] = speed / r
+
+    def _cast_scan(self) -> LidarScan:
+        ids = self._ids
+        origin = self.data.site_xpos[ids.lidar_site].copy()
+        rot = self.data.site_xmat[ids.lidar_site].reshape(3, 3)
+        vec = (self._ray_dirs_body @ rot.T).ravel()
+        mujoco.mj_multiRay(
+            self.model,
+            self.data,
+            origin,
+            vec,
+            self._geomgroup,
+            1,
+            -1,
+            self._ray_geomid,
+            self._ray_dist,
+            None,
+            len(self._ray_angles),
+            self.lidar_range,
+        )
+        ranges = self._ray_dist.copy()
+        hit = ranges >= 0
+        if self.lidar_noise_std > 0:
+            ranges[hit] += self._rng.normal(0.0, self.lidar_noise_std, int(hit.sum()))
+        ranges = np.where(hit, np.clip(ranges, 0.0, self.lidar_range), self.lidar_range)
+        return LidarScan(
+            angles=self._ray_angles.copy(),
+            ranges=ranges,
+            max_range=self.lidar_range,
+            sim_time=self.sim_time,
+        )
+
+    def _recompile(self) -> None:
+        """Recompile the edited spec keeping the state, then restore what lives outside it."""
+        self.model, self.data = self._spec.recompile(self.model, self.data)
+        self._ids = _Ids.resolve(self.model)
+        self._apply_controls()
+        self._apply_flip_torques()
+        if self._jammed and self._jam_anchor is not None:
+            self.model.eq_data[self._ids.jam_eq, 3:6] = self._jam_anchor
+            self.data.eq_active[self._ids.jam_eq] = 1
+        else:
+            self.data.eq_active[self._ids.jam_eq] = 0
+        mujoco.mj_forward(self.model, self.data)
+
+    def _robot_clearance(self, points: np.ndarray, half_width: float, what: str) -> None:
+        pose = self.true_pose()
+        gap = anomaly_geometry.distance_to_polyline((pose.x, pose.y), points)
+        if gap < self.params.radius + half_width + 0.01:
+            raise ValueError(f"{what}: the robot stands on it ({gap:.2f} m from the robot centre)")
+
+    def _add_threshold(self, anomaly_id: int, spec: DoorThreshold) -> _Record:
+        door = anomaly_geometry.validate_threshold(self.grid, spec)
+        strip = anomaly_geometry.threshold_strip(self.grid, door)
+        self._robot_clearance(np.asarray(strip.endpoints()), spec.base_m / 2, "door threshold")
+        body_name = names.THRESHOLD_BODY.format(id=anomaly_id)
+        body = self._spec.worldbody.add_body(
+            name=body_name,
+            pos=[strip.x, strip.y, 0.0],
+            quat=[math.cos(strip.yaw / 2), 0.0, 0.0, math.sin(strip.yaw / 2)],
+        )
+        common = {
+            "contype": names.COLLIDE_SOLID,
+            "conaffinity": names.COLLIDE_SOLID,
+            "group": names.GROUP_ANOMALY,
+            "rgba": [0.55, 0.35, 0.2, 1.0],
+        }
+        meshes: tuple[str, ...] = ()
+        if spec.profile == "ridge":
+            mesh_name = f"{body_name}_mesh"
+            verts = anomaly_geometry.ridge_vertices(strip.length, spec.base_m, spec.height_m)
+            self._spec.add_mesh(name=mesh_name, uservert=verts.ravel().tolist())
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh_name, **common)
+            meshes = (mesh_name,)
+        else:
+            body.add_geom(
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=[strip.length / 2, spec.base_m / 2, spec.height_m / 2],
+                pos=[0.0, 0.0, spec.height_m / 2],
+                **common,
+            )
+        self._recompile()
+        active = ActiveAnomaly(id=anomaly_id, spec=spec, added_at=self.sim_time, strip=strip)
+        return _Record(active=active, body_names=(body_name,), mesh_names=meshes)
+
+    def _add_cable(self, anomaly_id: int, spec: Cable) -> _Record:
+        anomaly_geometry.validate_cable(self.grid, spec)
+        path = anomaly_geometry.cable_polyline(self.grid, spec.cells)
+        self._robot_clearance(path, spec.diameter_m / 2, "cable")
+        points = anomaly_geometry.resample_polyline(path, 0.1)
+        vertices = np.column_stack([points, np.full(len(points), spec.diameter_m / 2 + 0.0005)])
+        prefix = names.ANOMALY_PREFIX.format(id=anomaly_id)
+        child = mujoco.MjSpec.from_string(anomaly_geometry.cable_xml(vertices, spec))
+        frame_name = f"{prefix}frame"
+        frame = self._spec.worldbody.add_frame(name=frame_name)
+        self._spec.attach(child, prefix=prefix, frame=frame)
+        self._recompile()
+        body_names = tuple(
+            self.model.body(i).name
+            for i in range(self.model.nbody)
+            if self.model.body(i).name.startswith(prefix)
+        )
+        active = ActiveAnomaly(id=anomaly_id, spec=spec, added_at=self.sim_time)
+        return _Record(
+            active=active,
+            body_names=body_names,
+            flex_name=f"{prefix}cable",
+            frame_name=frame_name,
+        )
+
+    def _add_flip(self, anomaly_id: int, spec: Flip) -> _Record:
+        anomaly_geometry.validate_flip(spec)
+        heading = self._rotation()[:, 0].copy()
+        heading[2] = 0.0
+        heading /= max(float(np.linalg.norm(heading)), 1e-9)
+        # A positive torque about the heading rolls the left side up, i.e. to the right.
+        torque = heading * spec.torque_nm * spec.direction
+        end_step = self._steps + max(1, round(spec.duration_s / TIMESTEP))
+        active = ActiveAnomaly(id=anomaly_id, spec=spec, added_at=self.sim_time)
+        record = _Record(active=active, flip_end_step=end_step, flip_torque=torque)
+        self._records[anomaly_id] = record
+        self._apply_flip_torques()
+        return record
+
+    def _apply_flip_torques(self) -> None:
+        total = np.zeros(3)
+        for record in self._records.values():
+            if record.flip_torque is not None and record.flip_end_step is not None:
+                total += record.flip_torque
+        self.data.xfrc_applied[self._ids.robot_body, 3:6] = total
+
+    def _update_flips(self) -> None:
+        for record in self._records.values():
+            if record.flip_end_step is not None and self._steps >= record.flip_end_step:
+                record.flip_end_step = None
+        self._apply_flip_torques()
+
+    def _brush_watch_needed(self) -> bool:
+        return not self._jammed and any(r.flex_name is not None for r in self._records.values())
+
+    def _cable_under_brush(self) -> int | None:
+        """The id of a cable anomaly the brush touches, or None."""
+        ncon = self.data.ncon
+        if ncon == 0:
+            return None
+        contact = self.data.contact
+        geoms = contact.geom[:ncon]
+        flexes = contact.flex[:ncon]
+        brush = (geoms == self._ids.brush_geom).any(axis=1)
+        if not brush.any():
+            return None
+        touched = set(flexes[brush].ravel().tolist())
+        for anomaly_id, record in self._records.items():
+            if record.flex_name is not None and self._ids.flexes[record.flex_name] in touched:
+                return anomaly_id
+        return None
+
+    def _check_brush(self, chunk: int) -> None:
+        cable = self._cable_under_brush()
+        touching = cable is not None
+        if self._rearm_clear_steps is not None:
+            # Released: wait until the brush has been clear of every cable for a while.
+            self._rearm_clear_steps = 0 if touching else self._rearm_clear_steps + chunk
+            if self._rearm_clear_steps * TIMESTEP >= JAM_REARM_S:
+                self._rearm_clear_steps = None
+            return
+        if not touching:
+            return
+        forward, _ = self.body_velocity()
+        if forward < self.jam_min_speed:
+            return
+        anchor = self.data.site_xpos[self._ids.brush_site].copy()
+        self.model.eq_data[self._ids.jam_eq, 3:6] = anchor
+        self.data.eq_active[self._ids.jam_eq] = 1
+        self._jam_anchor = anchor
+        self._jammed = True
+        self._jam_cable = cable
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
