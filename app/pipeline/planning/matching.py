@@ -30,8 +30,13 @@ The stages, each cheap:
    graph is a bridge, so any such swap joins two components at no cost), then connect what is
    left by a minimum spanning tree of shortest paths, each walked there and back (Mehlhorn's
    Steiner-tree construction over Voronoi regions).
-5. Walk the multigraph as an Euler trail from the start, continuing straight ahead whenever an
-   unused edge allows it, then drop short closed sub-walks that clean nothing new.
+5. Lower turns without adding moves: swap the parallel sides of unit squares (alone, or with
+   a neighbouring square's swap when one alone saves nothing) where the corners' cheapest
+   pass pairings turn less and the multigraph stays connected.
+6. Walk the multigraph as an Euler trail with few turns (a transition system: each cell's
+   cheapest pairing of edge ends, then the closed walks joined by re-pairing at shared cells,
+   cheapest first; measured to reach the sum of the cells' cheapest pairings), then drop short
+   closed sub-walks that clean nothing new.
 
 All shortest paths are scipy C Dijkstra runs over the reachable cells; cells already cleaned are
 walked over but never required.
@@ -68,19 +73,26 @@ _LOOP_WINDOW = 12
 
 def plan_matching(grid: GridMap, start: Cell, cleaned: frozenset[Cell]) -> list[Cell]:
     """Cell path from `start` over every reachable cell not in `cleaned`, ending at the dock."""
-    # One cell of padding: no neighbour index can wrap across a row or leave the array.
-    reach = np.pad(np.asarray(grid.reachable, dtype=bool), 1)
-    width = reach.shape[1]
+    reachable = np.asarray(grid.reachable, dtype=bool)
+    # Work on the bounding box of the reachable cells only (every stage is linear in the array
+    # size, and real maps are mostly unknown space), with one cell of padding so that no
+    # neighbour index can wrap across a row or leave the array.
+    rows_any = np.flatnonzero(reachable.any(axis=1))
+    cols_any = np.flatnonzero(reachable.any(axis=0))
+    r0, c0 = int(rows_any[0]) - 1, int(cols_any[0]) - 1
+    box = reachable[r0 + 1 : int(rows_any[-1]) + 1, c0 + 1 : int(cols_any[-1]) + 1]
+    reach = np.pad(box, 1)
+    height, width = reach.shape
     required = reach.copy()
     for r, c in cleaned:
-        if 0 <= r < grid.rows and 0 <= c < grid.cols:
-            required[r + 1, c + 1] = False
-    required[start[0] + 1, start[1] + 1] = True
-    required[grid.dock[0] + 1, grid.dock[1] + 1] = True
-    s = (start[0] + 1) * width + start[1] + 1
-    d = (grid.dock[0] + 1) * width + grid.dock[1] + 1
+        if 0 <= r - r0 < height and 0 <= c - c0 < width:
+            required[r - r0, c - c0] = False
+    required[start[0] - r0, start[1] - c0] = True
+    required[grid.dock[0] - r0, grid.dock[1] - c0] = True
+    s = (start[0] - r0) * width + start[1] - c0
+    d = (grid.dock[0] - r0) * width + grid.dock[1] - c0
     walk = cover_walk(reach.ravel(), required.ravel(), width, s, d)
-    return [(i // width - 1, i % width - 1) for i in walk]
+    return [(i // width + r0, i % width + c0) for i in walk]
 
 
 def cover_walk(reach: np.ndarray, required: np.ndarray, width: int, s: int, d: int) -> list[int]:
@@ -100,7 +112,8 @@ def cover_walk(reach: np.ndarray, required: np.ndarray, width: int, s: int, d: i
     edges = _merge_multigraph(_matched_edges(dirs, width) + joins, required, width, s, d)
     graph = _grid_graph(reach, width)
     edges.extend(_connecting_tree(graph, reach, width, required, edges, n))
-    walk = _euler_trail(edges, s)
+    edges = _lower_turns(edges, reach, width, s, d)
+    walk = _euler_trail(edges, s, d)
     return _drop_redundant_loops(walk, required)
 
 
@@ -311,13 +324,12 @@ def _bits(a: int, b: int, width: int) -> tuple[int, int]:
 
 
 def _matched_edges(dirs: list[int], width: int) -> list[tuple[int, int]]:
-    edges = []
-    for i, m in enumerate(dirs):
-        if m & _RIGHT:
-            edges.append((i, i + 1))
-        if m & _DOWN:
-            edges.append((i, i + width))
-    return edges
+    arr = np.asarray(dirs)
+    hor = np.flatnonzero(arr & _RIGHT)
+    ver = np.flatnonzero(arr & _DOWN)
+    tails = np.concatenate([hor, ver]).tolist()
+    heads = np.concatenate([hor + 1, ver + width]).tolist()
+    return list(zip(tails, heads, strict=True))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -553,11 +565,15 @@ def _merge_multigraph(
             if a != b:
                 heapq.heappush(heap, (delta(i, kind), i, kind))
 
+    # Only squares whose two sides lie in different components are candidates; at the start
+    # the union-find is the identity, so the component labels decide.
     r_np, d_np = np.asarray(right), np.asarray(down)
-    both = ((r_np[: -width - 1] > 0) & (r_np[width:-1] > 0)) | (
-        (d_np[: -width - 1] > 0) & (d_np[1:-width] > 0)
-    )
-    for i in np.flatnonzero(both).tolist():
+    m = n - width - 1
+    lab = labels_np
+    kind1 = (r_np[:m] > 0) & (r_np[width : m + width] > 0)
+    kind2 = ~kind1 & (d_np[:m] > 0) & (d_np[1 : m + 1] > 0)
+    apart = (kind1 & (lab[:m] != lab[width : m + width])) | (kind2 & (lab[:m] != lab[1 : m + 1]))
+    for i in np.flatnonzero(apart & required[:m]).tolist():
         push(i)
     while heap:
         cost, i, kind = heapq.heappop(heap)
@@ -574,11 +590,18 @@ def _merge_multigraph(
         parent[a] = b
         for j in (i - 1, i + 1) if kind == 1 else (i - width, i + width):
             push(j)
-    out: list[tuple[int, int]] = []
-    for i in range(n):
-        out.extend([(i, i + 1)] * right[i])
-        out.extend([(i, i + width)] * down[i])
-    return out
+    return _count_edges(right, down, width)
+
+
+def _count_edges(right: list[int], down: list[int], width: int) -> list[tuple[int, int]]:
+    """The edge list of a multigraph given as edge counts to the right and below each cell."""
+    r_np, d_np = np.asarray(right), np.asarray(down)
+    idx = np.arange(r_np.size)
+    hor = np.repeat(idx, r_np)
+    ver = np.repeat(idx, d_np)
+    tails = np.concatenate([hor, ver]).tolist()
+    heads = np.concatenate([hor + 1, ver + width]).tolist()
+    return list(zip(tails, heads, strict=True))
 
 
 def _swap_counts(
@@ -876,47 +899,375 @@ def _connecting_tree(
 # ---------------------------------------------------------------------------------------------
 
 
-def _euler_trail(edges: list[tuple[int, int]], s: int) -> list[int]:
-    """Hierholzer's Euler trail from s, preferring at each cell the edge straight ahead."""
+_TURN_ROUNDS = 6
+"""Sweeps of the turn-lowering square swaps (each after the first revisits only the squares
+next to a swap of the one before; measured: rarely more than three change anything)."""
+_TURN_SLACK = 1
+"""Turns a square swap may add when a neighbouring swap then saves more."""
+_TURN_SEARCH = 400
+"""Cells a connectivity check of a swap may search (measured: 400 keeps nearly every
+improving swap on the reference maps at a fraction of the time of an unbounded search)."""
+
+
+def _cell_turns(up: int, right: int, down: int, left: int) -> int:
+    """Fewest turns of the passes through a cell with these edge counts per side.
+
+    Straight pairs cost nothing; what is left lies on at most one vertical side (v ends) and
+    one horizontal side (h ends): min(v, h) turns across, then reversals (two turns each) of
+    the rest among themselves, max(v, h) turns in all.
+    """
+    v, h = abs(up - down), abs(left - right)
+    return v if v > h else h
+
+
+def _swap_deltas(right: np.ndarray, down: np.ndarray, width: int) -> tuple[np.ndarray, ...]:
+    """Per square (by its top-left cell): the change in `_cell_turns` over its four corners of
+    a kind-1 swap (horizontal sides become vertical) and of a kind-2 swap (the reverse)."""
+    w = width
+    up = np.zeros_like(down)
+    up[w:] = down[:-w]
+    left = np.zeros_like(right)
+    left[1:] = right[:-1]
+
+    def turns(u: np.ndarray, r: np.ndarray, d: np.ndarray, lf: np.ndarray) -> np.ndarray:
+        return np.maximum(np.abs(u - d), np.abs(lf - r))
+
+    m = right.size - w - 1
+    corners = (slice(0, m), slice(1, m + 1), slice(w, m + w), slice(w + 1, m + w + 1))
+    a, b, c, e = ((up[k], right[k], down[k], left[k]) for k in corners)
+    before = turns(*a) + turns(*b) + turns(*c) + turns(*e)
+    # Kind 1 drops a-b and c-e, adds a-c and b-e; kind 2 the reverse.
+    kind1 = (
+        turns(a[0], a[1] - 1, a[2] + 1, a[3])
+        + turns(b[0], b[1], b[2] + 1, b[3] - 1)
+        + turns(c[0] + 1, c[1] - 1, c[2], c[3])
+        + turns(e[0] + 1, e[1], e[2], e[3] - 1)
+    )
+    kind2 = (
+        turns(a[0], a[1] + 1, a[2] - 1, a[3])
+        + turns(b[0], b[1], b[2] - 1, b[3] + 1)
+        + turns(c[0] - 1, c[1] + 1, c[2], c[3])
+        + turns(e[0] - 1, e[1], e[2], e[3] + 1)
+    )
+    return kind1 - before, kind2 - before
+
+
+def _lower_turns(
+    edges: list[tuple[int, int]], reach: np.ndarray, width: int, s: int, d: int
+) -> list[tuple[int, int]]:
+    """Swap the parallel sides of unit squares where that lowers turns and keeps one component.
+
+    A swap (drop two opposite sides of a square, add the other two) keeps every degree and the
+    number of moves. The turns of the final trail are measured to equal the sum over cells of
+    their cheapest pass pairing (the transition-system trail reaches it), so a swap is scored
+    on its four corners. A swap that saves nothing alone is tried with one more swap of a
+    neighbouring square (this escapes most of the local optima of single swaps); a change is
+    kept only if the walk stays one component.
+    """
+    n = reach.size
+    w = width
+    e_arr = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    lo = e_arr.min(axis=1)
+    is_h = np.abs(e_arr[:, 0] - e_arr[:, 1]) == 1
+    right_np = np.bincount(lo[is_h], minlength=n)
+    down_np = np.bincount(lo[~is_h], minlength=n)
+    d1_np, d2_np = _swap_deltas(right_np, down_np, w)
+    m = n - w - 1
+    has1 = (right_np[:m] > 0) & (right_np[w : m + w] > 0)
+    has2 = (down_np[:m] > 0) & (down_np[1 : m + 1] > 0)
+    promising = (has1 & (d1_np <= _TURN_SLACK)) | (has2 & (d2_np <= _TURN_SLACK))
+    # Squares at the trail's ends are scored differently (a free end there): always try them.
+    for v in {s, d} if s != d else ():
+        for i in (v, v - 1, v - w, v - w - 1):
+            if 0 <= i < m:
+                promising[i] = has1[i] or has2[i]
+    todo = np.flatnonzero(promising).tolist()
+    if not todo:
+        return edges
+    right = right_np.tolist()
+    down = down_np.tolist()
+    ends = {s, d} if s != d else set()
+
+    def cost(v: int) -> int:
+        up, r, dn, lf = down[v - w], right[v], down[v], right[v - 1]
+        if v in ends:  # the trail starts or ends here: one edge end pairs with nothing
+            return min(
+                _cell_turns(up - 1, r, dn, lf) if up else 99,
+                _cell_turns(up, r - 1, dn, lf) if r else 99,
+                _cell_turns(up, r, dn - 1, lf) if dn else 99,
+                _cell_turns(up, r, dn, lf - 1) if lf else 99,
+            )
+        return _cell_turns(up, r, dn, lf)
+
+    def delta(i: int, kind: int) -> int:
+        b, c, e = i + 1, i + w, i + w + 1
+        if ends and not ends.isdisjoint((i, b, c, e)):
+            before = cost(i) + cost(b) + cost(c) + cost(e)
+            _swap_counts(right, down, i, w, kind, +1)
+            after = cost(i) + cost(b) + cost(c) + cost(e)
+            _swap_counts(right, down, i, w, kind, -1)
+            return after - before
+        # Inlined `_cell_turns` of the four corners before and after (hot loop): per corner
+        # the vertical imbalance (up - down) and horizontal one (left - right).
+        va, ha = down[i - w] - down[i], right[i - 1] - right[i]
+        vb, hb = down[b - w] - down[b], right[i] - right[b]
+        vc, hc = down[i] - down[c], right[c - 1] - right[c]
+        ve, he = down[b] - down[e], right[c] - right[e]
+        before = (
+            max(abs(va), abs(ha))
+            + max(abs(vb), abs(hb))
+            + max(abs(vc), abs(hc))
+            + max(abs(ve), abs(he))
+        )
+        s_ = 1 if kind == 1 else -1  # kind 1: -a-b, -c-e, +a-c, +b-e
+        after = (
+            max(abs(va - s_), abs(ha + s_))
+            + max(abs(vb - s_), abs(hb - s_))
+            + max(abs(vc + s_), abs(hc + s_))
+            + max(abs(ve + s_), abs(he - s_))
+        )
+        return after - before
+
+    def kind_of(i: int) -> int:
+        if not 0 <= i < m:
+            return 0
+        if right[i] and right[i + w]:
+            return 1
+        if down[i] and down[i + 1]:
+            return 2
+        return 0
+
+    def connected(cells: set[int]) -> bool:
+        """Whether the cells are in one component of the current edges.
+
+        Breadth-first searches grow from every cell at once, each labelled by its source and
+        merged when they meet: the answer is yes once all have met, no as soon as one merged
+        search runs out of cells (a piece cut off), which is usually quick. A search longer
+        than `_TURN_SEARCH` cells answers no: such a swap is rarely worth the time.
+        """
+        label = {c: c for c in cells}
+        parent = {c: c for c in cells}
+
+        def find(x: int) -> int:
+            while parent[x] != x:
+                x = parent[x]
+            return x
+
+        groups = len(parent)
+        frontier = list(cells)
+        while len(label) < _TURN_SEARCH:
+            nxt = []
+            for v in frontier:
+                lv = label[v]
+                for u, ok in (
+                    (v + 1, right[v]),
+                    (v - 1, right[v - 1]),
+                    (v + w, down[v]),
+                    (v - w, down[v - w]),
+                ):
+                    if not ok:
+                        continue
+                    lu = label.get(u)
+                    if lu is None:
+                        label[u] = lv
+                        nxt.append(u)
+                        continue
+                    ra, rb = find(lu), find(lv)
+                    if ra != rb:
+                        parent[ra] = rb
+                        groups -= 1
+                        if groups == 1:
+                            return True
+            live = {find(label[v]) for v in nxt}
+            if len(live) < groups:
+                return False  # a group has no cell left to grow from
+            frontier = nxt
+        return False
+
+    around = (-w - 1, -w, -w + 1, -1, 1, w - 1, w, w + 1)
+    changed = False
+    for _ in range(_TURN_ROUNDS):
+        swapped: list[int] = []
+        for i in todo:
+            kind = kind_of(i)
+            if not kind:
+                continue
+            d1 = delta(i, kind)
+            if d1 > _TURN_SLACK:
+                continue
+            _swap_counts(right, down, i, w, kind, +1)
+            if d1 < 0 and connected({i, i + 1, i + w, i + w + 1}):
+                swapped.append(i)
+                continue
+            # Not better alone: try it with one more swap of a neighbouring square.
+            for off in around:
+                j = i + off
+                kj = kind_of(j)
+                if not kj or d1 + delta(j, kj) >= 0:
+                    continue
+                _swap_counts(right, down, j, w, kj, +1)
+                if connected({i, i + 1, i + w, i + w + 1, j, j + 1, j + w, j + w + 1}):
+                    swapped.extend((i, j))
+                    break
+                _swap_counts(right, down, j, w, kj, -1)
+            else:
+                _swap_counts(right, down, i, w, kind, -1)
+        if not swapped:
+            break
+        changed = True
+        todo = sorted({i + a + b for i in swapped for a in (0, *around) for b in (0, *around)})
+    if not changed:
+        return edges
+    return _count_edges(right, down, w)
+
+
+def _pass_cost(off_in: int, off_out: int) -> int:
+    """Turns of a pass through a cell between the edge ends at neighbour offsets `off_in` and
+    `off_out` (seen from the cell; 0 stands for the virtual edge of an open trail)."""
+    if off_in == 0 or off_out == 0 or off_in == -off_out:
+        return 0
+    return 2 if off_in == off_out else 1
+
+
+def _euler_trail(edges: list[tuple[int, int]], s: int, d: int) -> list[int]:
+    """Euler trail from s to d over the multigraph `edges`, with few turns.
+
+    A trail is fixed by its transition system: at every cell, which edge end pairs with which
+    (a pass: in on one edge, out on the other). Any pairing makes a set of closed walks. Each
+    cell takes its cheapest pairing in turns, then the closed walks are joined into one,
+    cheapest extra turns first (union-find): re-pairing two passes of different walks at a cell
+    they share always makes one walk of the two. A virtual edge d-s closes an open trail; it
+    costs no turn at either end. End x is end x % 2 of edge x // 2, so x ^ 1 is its far end.
+    """
     if not edges:
         return [s]
-    adj: dict[int, list[int]] = {}
-    for k, (a, b) in enumerate(edges):
-        adj.setdefault(a, []).append(k)
-        adj.setdefault(b, []).append(k)
-    used = bytearray(len(edges))
-    stack = [s]
-    trail: list[int] = []
-    while stack:
-        v = stack[-1]
-        options = adj.get(v, [])
-        while options and used[options[-1]]:
-            options.pop()
-        if not options:
-            trail.append(stack.pop())
+    ends = [c for e in edges for c in e]
+    closed = s == d
+    if not closed:
+        ends.extend((d, s))
+    n_ends = len(ends)
+    off = [ends[x ^ 1] - ends[x] for x in range(n_ends)]
+    if not closed:
+        off[n_ends - 2] = off[n_ends - 1] = 0
+    at: dict[int, list[int]] = {}
+    for x, v in enumerate(ends):
+        at.setdefault(v, []).append(x)
+    mate = [0] * n_ends
+    for group in at.values():
+        if len(group) == 2:
+            a, b = group
+            mate[a], mate[b] = b, a
+        else:
+            _pair_ends(group, off, mate)
+    # Label the closed walks of this pairing: follow an edge, then the pass at its far cell.
+    walk_of = [-1] * n_ends
+    n_walks = 0
+    for x0 in range(n_ends):
+        if walk_of[x0] >= 0:
             continue
-        ahead = v + (v - stack[-2]) if len(stack) >= 2 else -1
-        back = stack[-2] if len(stack) >= 2 else -1
-        pick = turn = reverse = -1
-        for k in options:
-            if used[k]:
-                continue
-            a, b = edges[k]
-            w = b if a == v else a
-            if w == ahead:
-                pick = k
-                break
-            if w == back:
-                reverse = k if reverse < 0 else reverse
-            elif turn < 0:
-                turn = k
-        if pick < 0:
-            pick = turn if turn >= 0 else reverse
-        used[pick] = 1
-        a, b = edges[pick]
-        stack.append(b if a == v else a)
-    trail.reverse()
-    return trail
+        x = x0
+        while walk_of[x] < 0:
+            walk_of[x] = walk_of[x ^ 1] = n_walks
+            x = mate[x ^ 1]
+        n_walks += 1
+    if n_walks > 1:
+        _join_walks([g for g in at.values() if len(g) > 2], off, mate, walk_of, n_walks)
+    # Leave s after the virtual edge of an open trail and stop before taking it again; cut a
+    # closed walk at the pass of s that turns most (a walk's first and last moves turn nowhere).
+    if closed:
+        first = max(at[s], key=lambda x: _pass_cost(off[x], off[mate[x]]))
+        stop = first
+    else:
+        first, stop = mate[n_ends - 1], n_ends - 2
+    walk = [s]
+    x = first
+    while True:
+        y = x ^ 1
+        walk.append(ends[y])
+        x = mate[y]
+        if x == stop:
+            return walk
+
+
+def _pair_ends(group: list[int], off: list[int], mate: list[int]) -> None:
+    """Pair the edge ends at one cell into passes with the fewest turns (exact for four ends,
+    cheapest pair first beyond)."""
+    if len(group) == 4:
+        a, b, c, e = group
+        options = ((a, b, c, e), (a, c, b, e), (a, e, b, c))
+        p, q, r, t = min(
+            options,
+            key=lambda o: _pass_cost(off[o[0]], off[o[1]]) + _pass_cost(off[o[2]], off[o[3]]),
+        )
+        mate[p], mate[q], mate[r], mate[t] = q, p, t, r
+        return
+    pairs = sorted(
+        (_pass_cost(off[x], off[y]), i, j)
+        for i, x in enumerate(group)
+        for j, y in enumerate(group)
+        if i < j
+    )
+    taken = set()
+    for _, i, j in pairs:
+        if i not in taken and j not in taken:
+            taken.update((i, j))
+            mate[group[i]], mate[group[j]] = group[j], group[i]
+
+
+def _join_walks(
+    groups: list[list[int]], off: list[int], mate: list[int], walk_of: list[int], n_walks: int
+) -> None:
+    """Re-pair passes at shared cells until the closed walks are one, fewest added turns first.
+
+    Passes (a, b) and (c, e) of two different walks at one cell become (a, c) + (b, e) or
+    (a, e) + (b, c); either joins the walks. `walk_of` keeps the original walk labels, merged
+    in a union-find.
+    """
+    parent = list(range(n_walks))
+
+    def find(w: int) -> int:
+        root = w
+        while parent[root] != root:
+            root = parent[root]
+        while parent[w] != root:
+            parent[w], w = root, parent[w]
+        return root
+
+    heap: list[tuple[int, int, int, int, int, int]] = []
+
+    def push(passes: list[tuple[int, int]]) -> None:
+        for i, (a, b) in enumerate(passes):
+            for c, e in passes[i + 1 :]:
+                if find(walk_of[a]) == find(walk_of[c]):
+                    continue
+                old = _pass_cost(off[a], off[b]) + _pass_cost(off[c], off[e])
+                cross = _pass_cost(off[a], off[c]) + _pass_cost(off[b], off[e])
+                twist = _pass_cost(off[a], off[e]) + _pass_cost(off[b], off[c])
+                if twist < cross:
+                    c, e = e, c
+                heapq.heappush(heap, (min(cross, twist) - old, a, b, c, e, len(heap)))
+
+    def passes_at(group: list[int]) -> list[tuple[int, int]]:
+        return [(x, mate[x]) for x in group if x < mate[x]]
+
+    where: dict[int, list[int]] = {}
+    for group in groups:
+        for x in group:
+            where[x] = group
+        push(passes_at(group))
+    joins = n_walks - 1
+    while heap and joins:
+        _, a, b, c, e, _ = heapq.heappop(heap)
+        if mate[a] != b or mate[c] != e:
+            continue  # a pass changed since this was pushed
+        wa, wc = find(walk_of[a]), find(walk_of[c])
+        if wa == wc:
+            continue
+        mate[a], mate[c], mate[b], mate[e] = c, a, e, b
+        parent[wa] = wc
+        joins -= 1
+        if len(where[a]) > 4:
+            push(passes_at(where[a]))
 
 
 def _drop_redundant_loops(walk: list[int], required: np.ndarray) -> list[int]:
