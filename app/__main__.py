@@ -10,11 +10,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from app import plan_cli
+from app import plan_cli, run_cli, serve_cli
 
-_MODULES = (plan_cli,)
-DEFAULT_COMMAND = ["plan"]
-"""Until the server lands, `python -m app` prints the plan summary of the default map."""
+_MODULES = (serve_cli, plan_cli, run_cli)
+DEFAULT_COMMAND = ["serve"]
+"""`python -m app` serves the bundled default map."""
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,424 @@
+"""The behaviour-tree executor (the dissertation's executor node), with its error-state mode.
+
+The executor owns the motion controller and ticks the active tree once per control tick (20 Hz
+sim time; the run loop calls `tick()`): first the tree, whose behaviours poll and send goals,
+then the controller, which turns the current goal into one velocity command. It also keeps the
+pipeline's own estimate of the cells cleaned so far, from the pose `RobotIO` gives it.
+
+Error-state API (what a responder, issue [4], uses)::
+
+    executor.enter_error_state("cable")       # pause coverage: tree stopped, robot stopped,
+                                              # the unfinished instructions are kept
+    executor.run_tree("move_cable", instrs)   # tick a named tree from the registry with
+                                              # these instructions (only in error state)
+    executor.error_tree_status                # poll each tick: RUNNING, then SUCCESS/FAILURE
+                                              # (a TreeFinished event is published as well)
+    executor.end_error_state(replan=True)     # resume coverage with a new plan over the cells
+                                              # not yet cleaned (replan=False: the remaining
+                                              # instructions, after a GO_TO back onto the route)
+
+In error state with no tree running (e.g. awaiting a person) the robot is held still and the
+coverage route stays paused; `run_tree` may be called several times before ending the state.
+Trees come from the registry passed in (`{**TREES, **RECOVERY_TREES}`); a builder is a pure
+function of a `TreeSpec`. Instructions with `cleans=False` do not add to the cleaned estimate.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from enum import StrEnum
+
+import py_trees
+from py_trees.common import Status
+
+from app.maps import GridMap
+from app.pipeline import blackboard as keys
+from app.pipeline.behaviours import BehaviourContext
+from app.pipeline.events import (
+    ErrorStateEnded,
+    ErrorStateEntered,
+    Event,
+    EventBus,
+    PlanMade,
+    TreeFinished,
+    TreeStarted,
+)
+from app.pipeline.instructions import Cell, Instruction, InstructionKind, moves_to_instructions
+from app.pipeline.motion import ClearanceMap, FollowerConfig, MotionController
+from app.pipeline.robot_io import RobotIO
+from app.pipeline.trees import TREES, VACUUM_COVERAGE, TreeBuilder, TreeSpec
+
+CONTROL_HZ = 20.0
+"""Control and tree tick rate in sim time (the run loop steps 25 x 2 ms of physics per tick)."""
+CLEANED_RADIUS_FRACTION = 0.4
+"""A cell counts as cleaned once the robot's centre passes within this fraction of a cell side
+of the cell's centre: the centre then lies under the 0.35 m body, 3.5 cm or more inside its rim
+(0.14 m at 0.35 m cells; the follower's corner cutting was measured to stay within 0.11 m)."""
+
+
+class ExecutorMode(StrEnum):
+    """What the executor is doing."""
+
+    IDLE = "idle"
+    """Not started (or stopped): no tree is ticked and the robot is held still."""
+    COVERAGE = "coverage"
+    """Ticking the coverage tree."""
+    PAUSED = "paused"
+    """Coverage paused by a person (`pause()`); `resume()` continues the same route."""
+    ERROR = "error"
+    """Error state, no tree running: the route is paused and the robot held still."""
+    ERROR_TREE = "error_tree"
+    """Error state, ticking a named tree with the instructions it was given."""
+    FINISHED = "finished"
+    """The coverage tree succeeded: every instruction done, robot back at the dock."""
+    FAILED = "failed"
+    """The coverage tree failed (a goal could not be reached or planning failed)."""
+
+
+def cell_centre_reached(grid: GridMap, x: float, y: float) -> Cell | None:
+    """The cell whose centre region (see CLEANED_RADIUS_FRACTION) holds point (x, y), if any."""
+    cell = grid.world_to_cell(x, y)
+    if not grid.in_bounds(cell):
+        return None
+    cx, cy = grid.cell_to_world(cell)
+    limit = CLEANED_RADIUS_FRACTION * grid.cell_size
+    if (x - cx) ** 2 + (y - cy) ** 2 <= limit * limit:
+        return cell
+    return None
+
+
+class Executor:
+    """Ticks the coverage tree, or in error state another named tree; tracks cleaned cells."""
+
+    def __init__(
+        self,
+        robot: RobotIO,
+        grid: GridMap,
+        plan_route: Callable[[Cell, frozenset[Cell]], list[Instruction]],
+        path_to: Callable[[Cell, Cell], list[Cell]],
+        *,
+        trees: Mapping[str, TreeBuilder] = TREES,
+        coverage_tree: str = VACUUM_COVERAGE,
+        follower: FollowerConfig | None = None,
+        bus: EventBus | None = None,
+        wall_clock: Callable[[], float] = time.time,
+    ) -> None:
+        if coverage_tree not in trees:
+            raise KeyError(f"coverage tree {coverage_tree!r} is not in the tree registry")
+        self.robot = robot
+        self.grid = grid
+        self.trees = dict(trees)
+        self.coverage_tree_name = coverage_tree
+        self.motion = MotionController(robot, follower, ClearanceMap(grid))
+        self.bus = bus
+        self._wall_clock = wall_clock
+        self.id = keys.new_executor_id()
+        self.context = BehaviourContext(
+            robot=robot,
+            motion=self.motion,
+            grid=grid,
+            plan_route=plan_route,
+            path_to=path_to,
+            on_plan=self._on_plan,
+        )
+        self.mode = ExecutorMode.IDLE
+        self.error_reason = ""
+        self.error_tree_name: str | None = None
+        self.error_tree_status = Status.INVALID
+        """Status of the last tree started with `run_tree` (INVALID before any)."""
+        self.plans = 0
+        """How many coverage plans plan_route has made."""
+        self.ticks = 0
+        self._coverage_ns = keys.tree_namespace(self.id, coverage_tree)
+        self._coverage_bb = keys.writer(self._coverage_ns, name=f"executor_{self.id}")
+        self._coverage_root = self._build(coverage_tree, self._coverage_ns)
+        self._error_root: py_trees.behaviour.Behaviour | None = None
+        self._error_bb: py_trees.blackboard.Client | None = None
+
+    # -- construction ---------------------------------------------------------------------
+
+    def _build(self, name: str, namespace: str) -> py_trees.behaviour.Behaviour:
+        spec = TreeSpec(name=name, namespace=namespace, dock=self.grid.dock)
+        root = self.trees[name](spec)
+        for node in root.iterate():
+            node.setup(context=self.context)
+        return root
+
+    def _publish(self, event_type: type[Event], **fields: object) -> None:
+        if self.bus is not None:
+            self.bus.publish(
+                event_type(sim_time=self.robot.sim_time, wall_time=self._wall_clock(), **fields)
+            )
+
+    def _on_plan(self, start: Cell, instructions: list[Instruction]) -> None:
+        self.plans += 1
+        self._publish(
+            PlanMade, start=start, moves=len(instructions), cleaned_before=len(self.cleaned)
+        )
+
+    # -- state ----------------------------------------------------------------------------
+
+    @property
+    def cleaned(self) -> set[Cell]:
+        """The pipeline's estimate of the cells cleaned so far (from the pose it is given)."""
+        return self.context.cleaned
+
+    @property
+    def instructions(self) -> list[Instruction]:
+        """The coverage route's instructions (empty before the first plan)."""
+        bb = self._coverage_bb
+        return list(bb.get(keys.INSTRUCTIONS)) if bb.exists(keys.INSTRUCTIONS) else []
+
+    @property
+    def cursor(self) -> int:
+        bb = self._coverage_bb
+        return int(bb.get(keys.CURSOR)) if bb.exists(keys.CURSOR) else 0
+
+    @property
+    def remaining_instructions(self) -> list[Instruction]:
+        """The coverage instructions not yet done."""
+        return self.instructions[self.cursor :]
+
+    @property
+    def in_error_state(self) -> bool:
+        return self.mode in (ExecutorMode.ERROR, ExecutorMode.ERROR_TREE)
+
+    @property
+    def active_tree_name(self) -> str | None:
+        if self.mode is ExecutorMode.ERROR_TREE:
+            return self.error_tree_name
+        if self.mode is ExecutorMode.COVERAGE:
+            return self.coverage_tree_name
+        return None
+
+    @property
+    def active_root(self) -> py_trees.behaviour.Behaviour | None:
+        if self.mode is ExecutorMode.ERROR_TREE:
+            return self._error_root
+        if self.mode in (ExecutorMode.COVERAGE, ExecutorMode.FINISHED, ExecutorMode.FAILED):
+            return self._coverage_root
+        return None
+
+    @property
+    def goal_active(self) -> bool:
+        """Whether the robot is meant to be moving (a motion goal is being executed)."""
+        return self.motion.active
+
+    @property
+    def returning(self) -> bool:
+        """Coverage is running its final leg: every target cell cleaned, or docking."""
+        if self.mode is not ExecutorMode.COVERAGE:
+            return False
+        tip = self._coverage_root.tip()
+        if tip is not None and tip.name == "return_to_dock":
+            return True
+        return bool(self.instructions) and self.grid.reachable_count <= len(self.cleaned)
+
+    def node_statuses(self) -> list[tuple[str, str]]:
+        """(name, status) of every node of the active tree, depth first (for snapshots)."""
+        root = self.active_root
+        if root is None:
+            return []
+        return [(node.name, node.status.value) for node in root.iterate()]
+
+    # -- control --------------------------------------------------------------------------
+
+    def start(self, instructions: list[Instruction] | None = None) -> None:
+        """Start the coverage tree: plan first, or work through `instructions` if given."""
+        if instructions is None:
+            self._coverage_bb.set(keys.PLANNED, False)
+        else:
+            self._load(self._coverage_bb, instructions)
+        self.mode = ExecutorMode.COVERAGE
+        self._publish(
+            TreeStarted, tree=self.coverage_tree_name, instructions=len(instructions or [])
+        )
+
+    def tick(self) -> None:
+        """One control tick: update the cleaned estimate, tick the active tree, send a command."""
+        self.ticks += 1
+        self._track_cleaned()
+        if self.mode is ExecutorMode.COVERAGE:
+            self._coverage_root.tick_once()
+            status = self._coverage_root.status
+            if status in (Status.SUCCESS, Status.FAILURE):
+                self.mode = (
+                    ExecutorMode.FINISHED if status is Status.SUCCESS else ExecutorMode.FAILED
+                )
+                self._publish(TreeFinished, tree=self.coverage_tree_name, status=status.value)
+        elif self.mode is ExecutorMode.ERROR_TREE and self._error_root is not None:
+            self._error_root.tick_once()
+            status = self._error_root.status
+            self.error_tree_status = status
+            if status in (Status.SUCCESS, Status.FAILURE):
+                self.mode = ExecutorMode.ERROR
+                self.motion.cancel()
+                self._publish(TreeFinished, tree=self.error_tree_name or "", status=status.value)
+        self.motion.tick()
+
+    def _track_cleaned(self) -> None:
+        if self.mode is ExecutorMode.ERROR_TREE:
+            if not self._error_instruction_cleans():
+                return
+        elif self.mode is not ExecutorMode.COVERAGE:
+            # Held still (paused, error state, finished): nothing new is being cleaned.
+            return
+        pose = self.robot.pose()
+        cell = cell_centre_reached(self.grid, pose.x, pose.y)
+        if cell is not None and self.grid.is_reachable(cell):
+            self.cleaned.add(cell)
+
+    def _error_instruction_cleans(self) -> bool:
+        bb = self._error_bb
+        if bb is None or not bb.exists(keys.INSTRUCTIONS):
+            return True
+        instructions = bb.get(keys.INSTRUCTIONS)
+        cursor = bb.get(keys.CURSOR)
+        # All done: the robot stands where the last instruction left it.
+        return cursor < len(instructions) and instructions[cursor].cleans
+
+    def stop(self) -> None:
+        """Stop everything (end of run): trees stopped, robot stopped, mode IDLE."""
+        self._halt_trees()
+        self.mode = ExecutorMode.IDLE
+
+    def _halt_trees(self) -> None:
+        if self._coverage_root.status is Status.RUNNING:
+            self._coverage_root.stop(Status.INVALID)
+        if self._error_root is not None and self._error_root.status is Status.RUNNING:
+            self._error_root.stop(Status.INVALID)
+        self.motion.cancel()
+
+    def pause(self) -> None:
+        """Pause coverage (a person pressed pause): the route is kept, the robot stops."""
+        if self.mode is ExecutorMode.COVERAGE:
+            self._halt_trees()
+            self.mode = ExecutorMode.PAUSED
+
+    def resume(self) -> None:
+        """Continue the paused route where it stopped."""
+        if self.mode is ExecutorMode.PAUSED:
+            self._resume_route()
+            self.mode = ExecutorMode.COVERAGE
+
+    # -- error state ------------------------------------------------------------------------
+
+    def enter_error_state(self, reason: str) -> None:
+        """Pause the coverage instructions and hold the robot; keeps what is not yet done."""
+        if self.in_error_state:
+            self.error_reason = reason
+            return
+        self._halt_trees()
+        self.mode = ExecutorMode.ERROR
+        self.error_reason = reason
+        self.error_tree_name = None
+        self.error_tree_status = Status.INVALID
+        self._publish(
+            ErrorStateEntered,
+            reason=reason,
+            remaining_instructions=len(self.remaining_instructions),
+        )
+
+    def run_tree(self, name: str, instructions: list[Instruction]) -> None:
+        """In error state: tick tree `name` from the registry with `instructions` from now on.
+
+        Raises:
+            RuntimeError: not in error state.
+            KeyError: no tree of that name in the registry.
+        """
+        if not self.in_error_state:
+            raise RuntimeError("run_tree is only allowed in error state (enter_error_state first)")
+        if name not in self.trees:
+            raise KeyError(f"unknown tree {name!r} (known: {', '.join(sorted(self.trees))})")
+        if self._error_root is not None and self._error_root.status is Status.RUNNING:
+            self._error_root.stop(Status.INVALID)
+            self.motion.cancel()
+        self._release(self._error_root)
+        namespace = keys.tree_namespace(self.id, name)
+        self._error_bb = keys.writer(namespace, name=f"executor_{self.id}_{name}")
+        self._load(self._error_bb, instructions)
+        self._error_root = self._build(name, namespace)
+        self.error_tree_name = name
+        self.error_tree_status = Status.RUNNING
+        self.mode = ExecutorMode.ERROR_TREE
+        self._publish(TreeStarted, tree=name, instructions=len(instructions))
+
+    def end_error_state(self, *, replan: bool) -> None:
+        """Leave error state and resume the coverage tree.
+
+        Args:
+            replan: True plans a new route from the current cell over the cells not yet cleaned;
+                False continues with the remaining instructions (after a GO_TO back to the
+                route if the robot was moved off it).
+        """
+        if not self.in_error_state:
+            return
+        if self._error_root is not None and self._error_root.status is Status.RUNNING:
+            self._error_root.stop(Status.INVALID)
+        self.motion.cancel()
+        if replan:
+            self._coverage_bb.set(keys.PLANNED, False)
+        else:
+            self._resume_route()
+        self.mode = ExecutorMode.COVERAGE
+        self.error_reason = ""
+        count = 0 if replan else len(self.remaining_instructions)
+        self._publish(ErrorStateEnded, replan=replan, instructions=count)
+
+    def _resume_route(self) -> None:
+        """Reload the remaining instructions, prefixed by a GO_TO if the robot left the route."""
+        remaining = self.remaining_instructions
+        if not self.instructions:
+            self._coverage_bb.set(keys.PLANNED, False)
+            return
+        here = self.context.current_cell()
+        if remaining:
+            nxt = remaining[0]
+            if nxt.kind is InstructionKind.MOVE and nxt.cell is not None and nxt.move is not None:
+                dr, dc = nxt.move.delta
+                start = (nxt.cell[0] - dr, nxt.cell[1] - dc)
+                if here not in (start, nxt.cell):
+                    remaining = [Instruction.go_to(nxt.cell), *remaining[1:]]
+        self._load(self._coverage_bb, remaining)
+
+    @staticmethod
+    def _load(bb: py_trees.blackboard.Client, instructions: list[Instruction]) -> None:
+        bb.set(keys.INSTRUCTIONS, list(instructions))
+        bb.set(keys.CURSOR, 0)
+        bb.set(keys.GOAL, None)
+        bb.set(keys.PLANNED, True)
+
+    @staticmethod
+    def _release(root: py_trees.behaviour.Behaviour | None) -> None:
+        # Blackboard clients register process-wide; drop the ones of a discarded tree.
+        if root is None:
+            return
+        for node in root.iterate():
+            for client in node.blackboards:
+                client.unregister(clear=False)
+
+
+def plan_route_with(
+    grid: GridMap, planner: str | None = None
+) -> Callable[[Cell, frozenset[Cell]], list[Instruction]]:
+    """A plan_route function over `app.pipeline.planner.plan_coverage` with a named planner."""
+    from app.pipeline import planner as planning
+
+    name = planner or planning.DEFAULT_PLANNER
+
+    def plan(start: Cell, cleaned: frozenset[Cell]) -> list[Instruction]:
+        plan = planning.plan_coverage(grid, start, cleaned=cleaned, planner=name)
+        return moves_to_instructions(start, plan.moves)
+
+    return plan
+
+
+def path_finder(grid: GridMap) -> Callable[[Cell, Cell], list[Cell]]:
+    """A path_to function over `app.pipeline.planner.shortest_path`."""
+    from app.pipeline import planner as planning
+
+    def path_to(a: Cell, b: Cell) -> list[Cell]:
+        return planning.shortest_path(grid, a, b)
+
+    return path_to

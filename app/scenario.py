@@ -1,0 +1,274 @@
+"""Scenario files: what one reproducible run is (map, seed, switches, anomalies and when).
+
+A scenario is JSON::
+
+    {"map": "small_house", "seed": 0, "pipeline": true, "replan": true, "planner": null,
+     "detection": "oracle", "auto_ack_s": 30, "max_sim_s": null,
+     "anomalies": [{"type": "doorway", "cell": [r, c], "height_m": 0.022, "at_s": null},
+                   {"type": "cable", "cells": [[r, c], ...], "at_s": null},
+                   {"type": "flip", "at_s": 120}]}
+
+Anomalies without `at_s` are there from the start. `pipeline` and `auto_ack_s` are read by the
+recovery pipeline (issue [4]); the keys exist from the start so scenario files never change.
+`Scenario.from_dict` is the pure parser; `load_scenario` reads a file; `check_against_map`
+validates the cells against the map. Every error is one `ScenarioError` naming the field.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from app.maps import Cell, GridMap
+
+ANOMALY_TYPES = ("doorway", "cable", "flip")
+DETECTION_MODES = ("oracle", "detectors")
+"""oracle: detections come from the scenario's ground truth, as the dissertation's fake-detection
+publisher; detectors: only the sensor-based detectors of [4]."""
+_TOP_KEYS = {
+    "map",
+    "seed",
+    "pipeline",
+    "replan",
+    "planner",
+    "detection",
+    "auto_ack_s",
+    "max_sim_s",
+    "anomalies",
+    "name",
+    "description",
+}
+_ANOMALY_KEYS = {
+    "doorway": {"type", "cell", "height_m", "at_s"},
+    "cable": {"type", "cells", "at_s"},
+    "flip": {"type", "at_s", "direction"},
+}
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class AnomalyEntry:
+    """One anomaly of a scenario. `cells` holds the doorway's one cell or the cable's cells."""
+
+    type: str
+    cells: tuple[Cell, ...] = ()
+    height_m: float | None = None
+    at_s: float | None = None
+    direction: int = 1
+    """flip only: +1 rolls to the right, -1 to the left."""
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"type": self.type}
+        if self.type == "doorway":
+            out["cell"] = list(self.cells[0])
+            if self.height_m is not None:
+                out["height_m"] = self.height_m
+        elif self.type == "cable":
+            out["cells"] = [list(c) for c in self.cells]
+        elif self.direction != 1:
+            out["direction"] = self.direction
+        if self.at_s is not None:
+            out["at_s"] = self.at_s
+        return out
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A parsed scenario (see the module docstring for the JSON)."""
+
+    map: str
+    seed: int = 0
+    pipeline: bool = True
+    replan: bool = True
+    planner: str | None = None
+    detection: str = "oracle"
+    auto_ack_s: float | None = 30.0
+    max_sim_s: float | None = None
+    anomalies: tuple[AnomalyEntry, ...] = field(default=())
+    name: str = ""
+
+    @classmethod
+    def from_dict(cls, data: Any, *, source: str = "scenario") -> Scenario:
+        """Parse and type-check a scenario dict (cells are checked against the map later)."""
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{source}: a scenario must be a JSON object")
+        unknown = sorted(set(data) - _TOP_KEYS)
+        if unknown:
+            raise ScenarioError(
+                f"{source}: unknown field '{unknown[0]}' (known: {', '.join(sorted(_TOP_KEYS))})"
+            )
+        if "map" not in data:
+            raise ScenarioError(f"{source}: missing field 'map'")
+        map_name = data["map"]
+        if not isinstance(map_name, str) or not map_name:
+            raise ScenarioError(f"{source}: field 'map' must be a map name or path (a string)")
+        seed = _int(data.get("seed", 0), source, "seed")
+        pipeline = _bool(data.get("pipeline", True), source, "pipeline")
+        replan = _bool(data.get("replan", True), source, "replan")
+        planner = data.get("planner")
+        if planner is not None and (not isinstance(planner, str) or not planner):
+            raise ScenarioError(f"{source}: field 'planner' must be a planner name or null")
+        detection = data.get("detection", "oracle")
+        if detection not in DETECTION_MODES:
+            raise ScenarioError(
+                f"{source}: field 'detection' must be one of {', '.join(DETECTION_MODES)}, "
+                f"got {detection!r}"
+            )
+        auto_ack = _optional_number(data.get("auto_ack_s", 30.0), source, "auto_ack_s")
+        max_sim = _optional_number(data.get("max_sim_s"), source, "max_sim_s", positive=True)
+        raw = data.get("anomalies", [])
+        if not isinstance(raw, list):
+            raise ScenarioError(f"{source}: field 'anomalies' must be a list")
+        anomalies = tuple(_anomaly(a, source, f"anomalies[{i}]") for i, a in enumerate(raw))
+        name = data.get("name", "")
+        if not isinstance(name, str):
+            raise ScenarioError(f"{source}: field 'name' must be a string")
+        return cls(
+            map=map_name,
+            seed=seed,
+            pipeline=pipeline,
+            replan=replan,
+            planner=planner,
+            detection=detection,
+            auto_ack_s=auto_ack,
+            max_sim_s=max_sim,
+            anomalies=anomalies,
+            name=name,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "map": self.map,
+            "seed": self.seed,
+            "pipeline": self.pipeline,
+            "replan": self.replan,
+            "planner": self.planner,
+            "detection": self.detection,
+            "auto_ack_s": self.auto_ack_s,
+            "max_sim_s": self.max_sim_s,
+            "anomalies": [a.to_dict() for a in self.anomalies],
+        }
+        if self.name:
+            out["name"] = self.name
+        return out
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a scenario JSON file. A relative map path is taken relative to the file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read scenario file: {exc.strerror}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid JSON: {exc.msg} (line {exc.lineno})") from None
+    scenario = Scenario.from_dict(data, source=str(path))
+    map_ref = Path(scenario.map)
+    if map_ref.suffix and not map_ref.is_absolute() and (path.parent / map_ref).exists():
+        scenario = _replace_map(scenario, str(path.parent / map_ref))
+    return scenario
+
+
+def _replace_map(scenario: Scenario, map_name: str) -> Scenario:
+    from dataclasses import replace
+
+    return replace(scenario, map=map_name)
+
+
+def check_against_map(scenario: Scenario, grid: GridMap, *, source: str = "scenario") -> None:
+    """Check every anomaly's cells against the map (the simulator's own validation rules)."""
+    from app.sim.anomalies import Cable, DoorThreshold, validate_cable, validate_threshold
+
+    for i, entry in enumerate(scenario.anomalies):
+        where = f"{source}: anomalies[{i}]"
+        try:
+            if entry.type == "doorway":
+                kwargs = {} if entry.height_m is None else {"height_m": entry.height_m}
+                validate_threshold(grid, DoorThreshold(cell=entry.cells[0], **kwargs))
+            elif entry.type == "cable":
+                validate_cable(grid, Cable(cells=entry.cells))
+        except ValueError as exc:
+            field_name = "cell" if entry.type == "doorway" else "cells"
+            raise ScenarioError(f"{where}.{field_name}: {exc}") from None
+    if scenario.planner is not None:
+        from app.pipeline.planner import PLANNERS
+
+        if scenario.planner not in PLANNERS:
+            raise ScenarioError(
+                f"{source}: field 'planner': unknown planner {scenario.planner!r} "
+                f"(known: {', '.join(sorted(PLANNERS))})"
+            )
+
+
+# -- field parsers ----------------------------------------------------------------------------
+
+
+def _int(value: Any, source: str, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ScenarioError(f"{source}: field '{name}' must be an integer, got {value!r}")
+    return value
+
+
+def _bool(value: Any, source: str, name: str) -> bool:
+    if not isinstance(value, bool):
+        raise ScenarioError(f"{source}: field '{name}' must be true or false, got {value!r}")
+    return value
+
+
+def _optional_number(value: Any, source: str, name: str, *, positive: bool = False) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ScenarioError(f"{source}: field '{name}' must be a number or null, got {value!r}")
+    if value < 0 or (positive and value == 0):
+        bound = "> 0" if positive else ">= 0"
+        raise ScenarioError(f"{source}: field '{name}' must be {bound}, got {value}")
+    return float(value)
+
+
+def _cell(value: Any, source: str, name: str) -> Cell:
+    if (
+        not isinstance(value, list | tuple)
+        or len(value) != 2
+        or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+    ):
+        raise ScenarioError(f"{source}: field '{name}' must be a [row, col] pair of integers")
+    return int(value[0]), int(value[1])
+
+
+def _anomaly(value: Any, source: str, where: str) -> AnomalyEntry:
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{source}: field '{where}' must be an object")
+    kind = value.get("type")
+    if kind not in ANOMALY_TYPES:
+        raise ScenarioError(
+            f"{source}: field '{where}.type' must be one of {', '.join(ANOMALY_TYPES)}, "
+            f"got {kind!r}"
+        )
+    unknown = sorted(set(value) - _ANOMALY_KEYS[kind])
+    if unknown:
+        raise ScenarioError(f"{source}: unknown field '{where}.{unknown[0]}' for a {kind}")
+    at_s = _optional_number(value.get("at_s"), source, f"{where}.at_s")
+    if kind == "doorway":
+        if "cell" not in value:
+            raise ScenarioError(f"{source}: missing field '{where}.cell'")
+        cell = _cell(value["cell"], source, f"{where}.cell")
+        height = _optional_number(value.get("height_m"), source, f"{where}.height_m", positive=True)
+        return AnomalyEntry("doorway", (cell,), height_m=height, at_s=at_s)
+    if kind == "cable":
+        cells = value.get("cells")
+        if not isinstance(cells, list) or not cells:
+            raise ScenarioError(f"{source}: field '{where}.cells' must be a list of [row, col]")
+        parsed = tuple(_cell(c, source, f"{where}.cells[{j}]") for j, c in enumerate(cells))
+        return AnomalyEntry("cable", parsed, at_s=at_s)
+    direction = value.get("direction", 1)
+    if direction not in (1, -1) or isinstance(direction, bool):
+        raise ScenarioError(f"{source}: field '{where}.direction' must be 1 or -1")
+    return AnomalyEntry("flip", (), at_s=at_s, direction=int(direction))

@@ -1,0 +1,161 @@
+"""Benchmark headless runs on the bundled maps: speed, time per cell, failures, door approaches.
+
+For each bundled map: a no-anomaly run (real-time factor, sim seconds per cleaned cell against
+the kinematic bound cell_size / max_speed, coverage) with the approach angle at every doorway the
+robot crossed (angle between its track and the threshold strip, 90 = perpendicular, measured
+from the sim pose), then, with the recovery pipeline off, a flip, thresholds across every
+doorway, and a 6-cell cable across open floor, each with the failure reason it ended with.
+
+    python bench/run.py [--json] [--maps NAME ...] [--no-failures]
+
+--json makes the last stdout line {"results": [{"map", "rtf", "s_per_cell",
+"bound_s_per_cell", ...}, ...]}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from app.maps import GridMap, bundled_map_names, find_doorways, load_map  # noqa: E402
+from app.runtime import Run  # noqa: E402
+from app.scenario import Scenario  # noqa: E402
+from app.sim.anomalies import threshold_strip  # noqa: E402
+
+STRANDS_BELOW_DEG = 56.0
+"""DESIGN.md section 4: the calibrated threshold strands the robot below about 56-60 degrees."""
+
+
+def strip_crossings(grid: GridMap, trace: list[tuple[float, float]]) -> list[dict]:
+    """Each time the robot's centre crossed a doorway's strip line: the door and the angle."""
+    out = []
+    for door in find_doorways(grid):
+        strip = threshold_strip(grid, door)
+        (ax, ay), (bx, by) = strip.endpoints()
+        ux, uy = math.cos(strip.yaw), math.sin(strip.yaw)
+        nx, ny = -uy, ux
+        for (x0, y0), (x1, y1) in zip(trace, trace[1:], strict=False):
+            s0 = (x0 - strip.x) * nx + (y0 - strip.y) * ny
+            s1 = (x1 - strip.x) * nx + (y1 - strip.y) * ny
+            if s0 == s1 or (s0 > 0) == (s1 > 0):
+                continue
+            t = s0 / (s0 - s1)
+            px, py = x0 + t * (x1 - x0), y0 + t * (y1 - y0)
+            along = (px - strip.x) * ux + (py - strip.y) * uy
+            if abs(along) > strip.length / 2:
+                continue
+            dx, dy = x1 - x0, y1 - y0
+            angle = math.degrees(math.acos(min(1.0, abs(dx * nx + dy * ny) / math.hypot(dx, dy))))
+            out.append({"door": [list(c) for c in door.cells], "angle_deg": round(90 - angle, 1)})
+        del ax, ay, bx, by
+    return out
+
+
+def open_floor_cable(grid: GridMap) -> list[list[int]]:
+    """Six cells in a vertical line of open floor (free on both sides), away from the dock."""
+    doors = {c for d in find_doorways(grid) for c in d.cells}
+    dr, dc = grid.dock
+    for r0 in range(grid.rows - 6):
+        for c in range(1, grid.cols - 1):
+            cells = [(r0 + k, c) for k in range(6)]
+            if abs(r0 + 3 - dr) + abs(c - dc) < 6:
+                continue
+            if all(
+                grid.is_reachable(x)
+                and grid.is_reachable((x[0], x[1] - 1))
+                and grid.is_reachable((x[0], x[1] + 1))
+                and x not in doors
+                for x in cells
+            ):
+                return [list(x) for x in cells]
+    raise ValueError(f"{grid.name}: no open floor for a 6-cell cable")
+
+
+def run(scenario: dict, trace: list | None = None) -> tuple[Run, dict, float]:
+    r = Run(Scenario.from_dict(scenario))
+    t0 = time.perf_counter()
+    while not r.finished:
+        r.tick()
+        if trace is not None:
+            p = r.sim.true_pose()
+            trace.append((p.x, p.y))
+    wall = time.perf_counter() - t0
+    return r, r.result().to_dict(), wall
+
+
+def bench_map(name: str, failures: bool) -> dict:
+    grid = load_map(name)
+    trace: list[tuple[float, float]] = []
+    r, result, wall = run({"map": name, "pipeline": False}, trace)
+    max_speed = r.follower.desired_speed
+    bound = grid.cell_size / max_speed
+    crossings = strip_crossings(grid, trace)
+    angles = [c["angle_deg"] for c in crossings]
+    row = {
+        "map": name,
+        "rtf": round(result["sim_time_s"] / wall, 1),
+        "s_per_cell": round(result["sim_time_s"] / max(1, result["cleaned_cells"]), 3),
+        "bound_s_per_cell": round(bound, 3),
+        "success": result["success"],
+        "coverage": result["coverage"],
+        "sim_time_s": result["sim_time_s"],
+        "wall_time_s": round(wall, 1),
+        "reachable_cells": result["reachable_cells"],
+        "doorways": len(find_doorways(grid)),
+        "door_crossings": len(crossings),
+        "min_approach_deg": min(angles) if angles else None,
+        "shallow_crossings": sum(a < STRANDS_BELOW_DEG for a in angles),
+        "approach_angles_deg": sorted(angles),
+    }
+    if failures:
+        doors = [{"type": "doorway", "cell": list(d.cells[0])} for d in find_doorways(grid)]
+        cases = {
+            "flip": [{"type": "flip", "at_s": 30}],
+            "doorways": doors,
+            "cable": [{"type": "cable", "cells": open_floor_cable(grid)}],
+        }
+        for case, anomalies in cases.items():
+            _, res, _ = run({"map": name, "pipeline": False, "anomalies": anomalies})
+            row[f"{case}_failure"] = res["failure_reason"]
+            row[f"{case}_at_s"] = res["sim_time_s"]
+    return row
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--maps", nargs="*", default=None)
+    parser.add_argument("--no-failures", action="store_true")
+    args = parser.parse_args()
+    rows = [bench_map(name, not args.no_failures) for name in (args.maps or bundled_map_names())]
+    header = (
+        f"{'map':14s} {'rtf':>6s} {'s/cell':>7s} {'bound':>6s} {'ratio':>6s} {'cov':>6s} "
+        f"{'ok':>3s} {'doors':>5s} {'xings':>5s} {'min deg':>7s} {'<56':>4s}  failures"
+    )
+    print(header)
+    for row in rows:
+        fails = " ".join(
+            f"{case}={row.get(case + '_failure', '-')}" for case in ("flip", "doorways", "cable")
+        )
+        min_deg = "-" if row["min_approach_deg"] is None else f"{row['min_approach_deg']:.0f}"
+        print(
+            f"{row['map']:14s} {row['rtf']:6.1f} {row['s_per_cell']:7.3f} "
+            f"{row['bound_s_per_cell']:6.3f} {row['s_per_cell'] / row['bound_s_per_cell']:6.2f} "
+            f"{row['coverage']:6.3f} {'y' if row['success'] else 'n':>3s} {row['doorways']:5d} "
+            f"{row['door_crossings']:5d} {min_deg:>7s} {row['shallow_crossings']:4d}  {fails}"
+        )
+    for row in rows:
+        print(f"{row['map']}: approach angles (deg) {row['approach_angles_deg']}")
+    if args.json:
+        print(json.dumps({"results": rows}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

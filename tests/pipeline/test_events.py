@@ -1,0 +1,75 @@
+"""Event bus: typed events with both clocks, subscribers, history, a bad reader dropped."""
+
+from __future__ import annotations
+
+import threading
+
+from app.pipeline.events import EventBus, RunFinished, StateChanged
+
+
+def test_publish_reaches_subscribers_and_history():
+    bus = EventBus(history=3)
+    got = []
+    unsubscribe = bus.subscribe(got.append)
+    for i in range(4):
+        bus.publish(
+            StateChanged(sim_time=i, wall_time=100.0 + i, state="cleaning", previous="idle")
+        )
+    assert [e.sim_time for e in got] == [0, 1, 2, 3]
+    assert [e.sim_time for e in bus.history()] == [1, 2, 3]
+    unsubscribe()
+    bus.publish(
+        RunFinished(
+            sim_time=9,
+            wall_time=1,
+            success=True,
+            state="docked",
+            failure_reason="none",
+            coverage=1.0,
+        )
+    )
+    assert len(got) == 4 and bus.history("run_finished")[0].success
+
+
+def test_to_dict_is_json_ready():
+    event = StateChanged(sim_time=1.5, wall_time=2.0, state="error", previous="cleaning")
+    assert event.to_dict() == {
+        "kind": "state_changed",
+        "sim_time": 1.5,
+        "wall_time": 2.0,
+        "state": "error",
+        "previous": "cleaning",
+        "detail": "",
+    }
+
+
+def test_a_raising_subscriber_is_dropped_and_others_still_hear():
+    bus = EventBus()
+    got = []
+
+    def bad(event):
+        raise RuntimeError("boom")
+
+    bus.subscribe(bad)
+    bus.subscribe(got.append)
+    for _ in range(2):
+        bus.publish(StateChanged(sim_time=0, wall_time=0, state="a", previous="b"))
+    assert len(got) == 2
+
+
+def test_publish_from_threads():
+    bus = EventBus(history=10_000)
+    threads = [
+        threading.Thread(
+            target=lambda: [
+                bus.publish(StateChanged(sim_time=0, wall_time=0, state="a", previous="b"))
+                for _ in range(500)
+            ]
+        )
+        for _ in range(4)
+    ]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(bus.history()) == 2000

@@ -1,0 +1,137 @@
+"""Headless runs in MuJoCo on a small text map: success, the three failures, determinism.
+
+Whole bundled-map runs live in bench/run.py; these use an 8x12-cell map so the suite stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import pytest
+
+from app import run_cli
+from app.pipeline.observer import FailureReason
+from app.runtime import Run, RunState
+from app.scenario import Scenario
+
+TWO_ROOMS = """
+############
+#....#.....#
+#....#.....#
+#..........#
+#..........#
+#....#.....#
+#.D..#.....#
+############
+"""
+
+
+@pytest.fixture(scope="module")
+def map_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("maps") / "two_rooms.txt"
+    path.write_text(TWO_ROOMS)
+    return str(path)
+
+
+def run(map_path, anomalies=(), **kwargs):
+    scenario = Scenario.from_dict(
+        {"map": map_path, "pipeline": False, "anomalies": list(anomalies), **kwargs}
+    )
+    r = Run(scenario)
+    return r, r.run_to_end()
+
+
+@pytest.fixture(scope="module")
+def clean_run(map_path):
+    return run(map_path)
+
+
+def test_no_anomaly_cleans_everything_and_docks(clean_run):
+    r, result = clean_run
+    assert result.success and result.state is RunState.DOCKED
+    assert result.failure_reason is FailureReason.NONE
+    assert result.coverage == 1.0 and result.cleaned_cells == result.reachable_cells == 56
+    assert r.grid.world_to_cell(r.sim.true_pose().x, r.sim.true_pose().y) == r.grid.dock
+    states = [e.state for e in r.bus.history("state_changed")]
+    assert states == ["cleaning", "returning", "docked"]
+
+
+def test_same_scenario_and_seed_give_the_same_result(map_path, clean_run):
+    _, first = clean_run
+    _, second = run(map_path)
+    a, b = first.to_dict(), second.to_dict()
+    a.pop("wall_time_s")
+    b.pop("wall_time_s")
+    assert a == b
+
+
+def test_flip_is_wheels_off_ground(map_path):
+    _, result = run(map_path, [{"type": "flip", "at_s": 15}])
+    assert not result.success and result.state is RunState.ERROR
+    assert result.failure_reason is FailureReason.WHEELS_OFF_GROUND
+    assert 15 < result.sim_time_s < 17
+
+
+def test_threshold_across_the_doorway_strands_the_robot(map_path):
+    # The route moves along the cells of the two-cell opening: it meets the strip shallowly.
+    _, result = run(map_path, [{"type": "doorway", "cell": [3, 5]}])
+    assert result.failure_reason is FailureReason.STUCK_ON_DOORWAY
+    assert result.coverage < 1.0
+
+
+def test_cable_across_open_floor_entangles_the_robot(map_path):
+    cable = {"type": "cable", "cells": [[1, 8], [2, 8], [3, 8], [4, 8], [5, 8], [6, 8]]}
+    _, result = run(map_path, [cable])
+    assert result.failure_reason is FailureReason.STUCK_ON_CABLE
+
+
+def test_commands_pause_and_resume_between_ticks(map_path):
+    r = Run(Scenario.from_dict({"map": map_path, "pipeline": False}))
+    for _ in range(100):
+        r.tick()
+    paused = r.submit("pause")
+    r.tick()
+    assert paused.result(timeout=1) is RunState.PAUSED
+    pose = r.sim.true_pose()
+    for _ in range(40):
+        r.tick()
+    moved = r.sim.true_pose()
+    assert abs(moved.x - pose.x) + abs(moved.y - pose.y) < 0.02
+    assert r.snapshot.state is RunState.PAUSED
+    r.submit("resume")
+    r.tick()
+    assert r.state is RunState.CLEANING
+    assert r.submit("no_such").exception(timeout=1) is not None
+
+
+def test_run_cli_json_and_bad_scenario(map_path, tmp_path, capsys):
+    parser = argparse.ArgumentParser()
+    run_cli.register(parser.add_subparsers())
+    args = parser.parse_args(
+        ["run", "--map", map_path, "--anomaly", '{"type": "flip", "at_s": 5}', "--json"]
+    )
+    assert args.func(args) == 1
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(out) == {
+        "success",
+        "state",
+        "failure_reason",
+        "sim_time_s",
+        "wall_time_s",
+        "coverage",
+        "cleaned_cells",
+        "reachable_cells",
+        "recoveries",
+        "interventions",
+        "detections",
+    }
+    assert out["failure_reason"] == "wheels_off_ground"
+    bad = tmp_path / "bad.json"
+    bad.write_text(
+        json.dumps({"map": map_path, "anomalies": [{"type": "doorway", "cell": [1, 1]}]})
+    )
+    args = parser.parse_args(["run", "--scenario", str(bad)])
+    assert args.func(args) == 2
+    err = capsys.readouterr().err
+    assert "anomalies[0].cell" in err and err.count("\n") == 1
