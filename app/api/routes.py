@@ -1,0 +1,173 @@
+"""REST routes: each validates its input, calls one method of the run service, returns a schema.
+
+Handlers are plain `def` functions: FastAPI runs them in its thread pool, where blocking on the
+run owner's answer (a future) does not stall the event loop that serves the websockets.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+
+from fastapi import APIRouter, Request
+
+from app.api import schemas as s
+from app.api.deps import ServiceDep, SettingsDep
+
+router = APIRouter(prefix="/api")
+
+_ERRORS = {
+    404: {"model": s.ErrorBody, "description": "Unknown id"},
+    409: {"model": s.ErrorBody, "description": "Not possible in the run's current state"},
+    422: {"model": s.ErrorBody, "description": "Invalid input; `field` names the culprit"},
+}
+"""Documented in OpenAPI on every route; the bodies all have the ErrorBody shape."""
+
+
+def _version() -> str:
+    try:
+        return importlib.metadata.version("vacuum-recovery")
+    except importlib.metadata.PackageNotFoundError:
+        return "0+unknown"
+
+
+def _errors(*codes: int) -> dict:
+    return {code: _ERRORS[code] for code in codes}
+
+
+@router.get("/health", response_model=s.Health, tags=["meta"])
+def health(request: Request, service: ServiceDep, settings: SettingsDep) -> s.Health:
+    view = getattr(request.app.state, "view", None)
+    run_id, state = service.current_state()
+    return s.Health(
+        version=_version(),
+        map=service.default_map,
+        viser_port=view.port if view is not None else None,
+        run_id=run_id,
+        state=state,
+    )
+
+
+@router.get("/maps", response_model=list[s.MapInfo], tags=["maps"])
+def maps(service: ServiceDep) -> list[s.MapInfo]:
+    return service.maps()
+
+
+@router.get("/fmea", response_model=list[s.FmeaRow], tags=["meta"])
+def fmea(service: ServiceDep) -> list[s.FmeaRow]:
+    return service.fmea()
+
+
+# -- runs ------------------------------------------------------------------------------------
+@router.post(
+    "/runs", response_model=s.RunSummary, status_code=201, tags=["runs"], responses=_errors(422)
+)
+def start_run(body: s.RunRequest, service: ServiceDep) -> s.RunSummary:
+    """Start a run; a run still active is stopped first (and listed as stopped)."""
+    return service.start_run(body)
+
+
+@router.get("/runs", response_model=list[s.RunSummary], tags=["runs"])
+def list_runs(service: ServiceDep) -> list[s.RunSummary]:
+    return service.list_runs()
+
+
+# Declared before /runs/{run_id} so "current" is never taken for an id.
+@router.get(
+    "/runs/current", response_model=s.RunSnapshot, tags=["current run"], responses=_errors(409)
+)
+def current_run(service: ServiceDep) -> s.RunSnapshot:
+    return service.snapshot()
+
+
+@router.get("/runs/{run_id}", response_model=s.RunSummary, tags=["runs"], responses=_errors(404))
+def get_run(run_id: str, service: ServiceDep) -> s.RunSummary:
+    return service.get_run(run_id)
+
+
+@router.post(
+    "/runs/current/pause",
+    response_model=s.RunSnapshot,
+    tags=["current run"],
+    responses=_errors(409),
+)
+def pause(service: ServiceDep) -> s.RunSnapshot:
+    return service.pause()
+
+
+@router.post(
+    "/runs/current/resume",
+    response_model=s.RunSnapshot,
+    tags=["current run"],
+    responses=_errors(409),
+)
+def resume(service: ServiceDep) -> s.RunSnapshot:
+    return service.resume()
+
+
+@router.post(
+    "/runs/current/stop", response_model=s.RunSnapshot, tags=["current run"], responses=_errors(409)
+)
+def stop(service: ServiceDep) -> s.RunSnapshot:
+    return service.stop()
+
+
+@router.put(
+    "/runs/current/speed",
+    response_model=s.RunSnapshot,
+    tags=["current run"],
+    responses=_errors(409, 422),
+)
+def set_speed(body: s.SpeedRequest, service: ServiceDep) -> s.RunSnapshot:
+    return service.set_speed(body.speed)
+
+
+@router.post(
+    "/runs/current/anomalies",
+    response_model=s.AnomalyPlaced,
+    status_code=201,
+    tags=["current run"],
+    responses=_errors(409, 422),
+)
+def add_anomaly(body: s.AnomalyRequest, service: ServiceDep) -> s.AnomalyPlaced:
+    """Place an anomaly; with only its type it goes where the robot will meet it soon."""
+    return service.add_anomaly(body)
+
+
+@router.post(
+    "/runs/current/detections",
+    response_model=s.DetectionAccepted,
+    status_code=202,
+    tags=["current run"],
+    responses=_errors(409, 422),
+)
+def inject_detection(body: s.DetectionRequest, service: ServiceDep) -> s.DetectionAccepted:
+    """Inject a detection where a detector's output would enter (fake-detection publisher)."""
+    return service.inject_detection(body)
+
+
+@router.get(
+    "/runs/current/interventions",
+    response_model=list[s.InterventionInfo],
+    tags=["current run"],
+    responses=_errors(409),
+)
+def interventions(service: ServiceDep) -> list[s.InterventionInfo]:
+    return service.interventions()
+
+
+@router.get(
+    "/runs/current/tree", response_model=s.TreeInfo, tags=["current run"], responses=_errors(409)
+)
+def tree(service: ServiceDep) -> s.TreeInfo:
+    return service.tree()
+
+
+@router.post(
+    "/interventions/{intervention_id}/ack",
+    response_model=s.InterventionInfo,
+    tags=["current run"],
+    responses=_errors(404, 409),
+)
+def acknowledge(intervention_id: str, service: ServiceDep) -> s.InterventionInfo:
+    """Acknowledge a manual-intervention request (the person has, e.g., set the robot upright)."""
+    return service.acknowledge(intervention_id)

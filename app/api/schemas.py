@@ -1,0 +1,289 @@
+"""Request and response bodies of the REST API and the websocket (pydantic models).
+
+These models are the contract the issue fixes: every JSON key the dashboard, the tests and
+outside clients rely on is declared here once, and OpenAPI (/docs) is generated from them.
+Cells are `[row, col]` pairs with row 0 at the top of the map; poses are world metres.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from app.config import MAX_SPEED, MIN_SPEED
+
+CellModel = tuple[int, int]
+"""A grid cell as [row, col]."""
+
+SpeedValue = Annotated[float, Field(ge=MIN_SPEED, le=MAX_SPEED)] | Literal["max"]
+
+
+class RunState(StrEnum):
+    """What a run is doing, in the vacuum convention users know (Home Assistant)."""
+
+    IDLE = "idle"
+    """Created, robot on the dock, not started."""
+    CLEANING = "cleaning"
+    """Following its coverage route (recovering is a detail of this state)."""
+    PAUSED = "paused"
+    """Held by a user: the sim clock stands still."""
+    RETURNING = "returning"
+    """Coverage done (or given up), driving back to the dock."""
+    DOCKED = "docked"
+    """Back on the dock at the end of a run."""
+    ERROR = "error"
+    """Stopped by a fault it cannot leave alone (awaiting_intervention is its usual detail)."""
+    STOPPED = "stopped"
+    """Ended by a user (stop, or a new run started over it)."""
+
+
+class ErrorBody(BaseModel):
+    """Every error answer: a sentence for people, the field at fault for programs."""
+
+    detail: str
+    field: str | None = None
+
+
+class Health(BaseModel):
+    status: Literal["ok"] = "ok"
+    version: str
+    map: str
+    viser_port: int | None
+    """The port viser really listens on (it moves to the next one when the asked one is busy)."""
+    run_id: str | None
+    state: str | None
+
+
+class DoorwayInfo(BaseModel):
+    cells: list[CellModel]
+    passage: Literal["vertical", "horizontal"]
+
+
+class MapInfo(BaseModel):
+    """A map as the dashboard draws it."""
+
+    name: str
+    rows: int
+    cols: int
+    reachable_cells: int
+    unreachable_cells: int
+    cell_size: float
+    """Cell side, metres."""
+    dock: CellModel
+    doorway_cells: list[CellModel]
+    doorways: list[DoorwayInfo]
+    grid: list[str]
+    """One string per row: '#' obstacle, '.' reachable floor, 'x' free but unreachable."""
+
+
+class RunRequest(BaseModel):
+    """A scenario to run (the fields of a headless run, issue [3])."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    map: str | None = None
+    """Bundled map name or path; the server's default map when omitted."""
+    seed: int = 0
+    pipeline: bool = True
+    """Run the detection + recovery pipeline; off gives the baseline that only cleans."""
+    replan: bool = True
+    """Replan the coverage route over what is still dirty after each recovery."""
+    planner: str | None = None
+    speed: SpeedValue | None = None
+    """Multiple of real time, or "max"; the server's default when omitted."""
+
+
+class SpeedRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    speed: SpeedValue
+
+
+class Pose(BaseModel):
+    x: float
+    y: float
+    yaw: float
+    cell: CellModel
+    tilt: float = 0.0
+    """Angle between the robot's up axis and the world's, radians."""
+
+
+class AnomalyInfo(BaseModel):
+    id: int
+    type: Literal["cable", "doorway", "flip"]
+    cells: list[CellModel]
+    added_at: float
+    """Sim time it was placed, seconds."""
+    auto_placed: bool = False
+
+
+class InterventionInfo(BaseModel):
+    id: int
+    cause: str
+    message: str
+    since: float
+    """Sim time the request was raised, seconds."""
+    since_wall: float
+    """Unix time the request was raised."""
+    acknowledged: bool
+    acknowledged_at: float | None = None
+
+
+class RecoveryInfo(BaseModel):
+    id: int
+    cause: str
+    solution: str
+    """Recovery tree name, or "manual"."""
+    started_at: float
+    ended_at: float | None = None
+    outcome: str | None = None
+    """None while it runs; then e.g. "succeeded", "failed", "cancelled"."""
+
+
+class TreeNode(BaseModel):
+    id: str
+    name: str
+    type: str
+    status: Literal["INVALID", "RUNNING", "SUCCESS", "FAILURE"]
+    parent: str | None
+
+
+class TreeInfo(BaseModel):
+    tree: str
+    """Name of the active tree (the coverage tree, or the recovery tree while recovering)."""
+    nodes: list[TreeNode]
+
+
+class RunSnapshot(BaseModel):
+    """The current run as one consistent picture (taken by the owner thread after a tick)."""
+
+    id: str
+    map: str
+    state: RunState
+    detail: str | None
+    """recovering / awaiting_intervention, else None."""
+    sim_time: float
+    wall_time: float
+    coverage: float
+    """Cleaned fraction of the reachable cells, 0..1."""
+    cleaned_cells: int
+    reachable_cells: int
+    pose: Pose
+    speed: float | Literal["max"]
+    real_time_factor: float
+    """Sim seconds per wall second over the last second."""
+    active_tree: str
+    anomalies: list[AnomalyInfo]
+    pending_interventions: list[InterventionInfo]
+    recoveries: list[RecoveryInfo]
+    cleaned: list[CellModel]
+    """Every cell cleaned so far (the dashboard shades them)."""
+    route_ahead: list[CellModel]
+    """The next cells of the planned route, robot's cell first (at most ROUTE_AHEAD_CELLS)."""
+
+
+ROUTE_AHEAD_CELLS = 40
+
+
+class RunSummary(BaseModel):
+    """A run in the run list (current or ended)."""
+
+    id: str
+    map: str
+    seed: int
+    pipeline: bool
+    replan: bool
+    planner: str
+    speed: float | Literal["max"]
+    state: RunState
+    detail: str | None
+    started_at: float
+    """Unix time."""
+    ended_at: float | None
+    sim_time: float
+    coverage: float
+    recoveries: int
+    interventions: int
+
+
+class AnomalyType(StrEnum):
+    CABLE = "cable"
+    DOORWAY = "doorway"
+    FLIP = "flip"
+
+
+class AnomalyRequest(BaseModel):
+    """An anomaly to place in the current run.
+
+    - doorway: a raised threshold across the doorway holding `cell`;
+    - cable: a cable along the straight run of cells from `start` to `end` (both included);
+    - flip: a knock that tips the robot over, no position.
+
+    Without a position the server places it where the robot will meet it soon.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+    type: AnomalyType
+    cell: CellModel | None = None
+    start: CellModel | None = None
+    end: CellModel | None = None
+
+
+class AnomalyPlaced(BaseModel):
+    id: int
+    type: AnomalyType
+    cells: list[CellModel]
+    auto_placed: bool
+    """True when the server chose where (the request gave only the type)."""
+    reason: str
+    """Where and why, in words (e.g. "next doorway on the route, 3 cells ahead")."""
+
+
+class DetectionRequest(BaseModel):
+    """A fake detection (the dissertation's fake-detection publisher)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    cause: str
+    cells: list[CellModel] | None = None
+    """Cells the detection points at; the robot's cell when omitted."""
+
+
+class DetectionAccepted(BaseModel):
+    cause: str
+    cells: list[CellModel]
+    sim_time: float
+
+
+class FmeaSolution(BaseModel):
+    kind: Literal["bt", "manual"]
+    tree: str | None = None
+    message: str | None = None
+
+
+class FmeaSeverity(BaseModel):
+    kind: Literal["transient", "permanent"]
+    level: Literal["info", "warning", "error"]
+
+
+class FmeaRow(BaseModel):
+    """One row of fmea.json, as the pipeline loaded it."""
+
+    abnormal_skill: str
+    affected_subsystem: str
+    cause: str
+    solution: FmeaSolution
+    severity: FmeaSeverity | None = None
+
+
+class EventMessage(BaseModel):
+    """One pipeline event on the websocket (`type` is the event kind, e.g. "detection")."""
+
+    type: str
+    run_id: str | None
+    sim_time: float
+    wall_time: float
+    data: dict[str, Any]

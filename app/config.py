@@ -1,0 +1,57 @@
+"""Settings of the live server: one pydantic-settings class, read from VACUUM_* variables.
+
+Every knob of `python -m app serve` lives here, so the CLI, the app factory and the tests all
+build the same `Settings` object (tests pass their own instance to `create_app`; nothing reads a
+global). Environment variables use the prefix ``VACUUM_``, e.g. ``VACUUM_PORT=9000``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+Speed = float | Literal["max"]
+"""A run's pace: a multiple of real time (1..50), or "max" to go flat out."""
+
+MIN_SPEED = 1.0
+MAX_SPEED = 50.0
+
+
+class Settings(BaseSettings):
+    """Configuration of the server, the viewer and the default run."""
+
+    model_config = SettingsConfigDict(env_prefix="VACUUM_", extra="ignore")
+
+    host: str = "127.0.0.1"
+    """Interface the REST API binds to; loopback by default (the API has no authentication)."""
+    port: int = Field(8000, ge=0, le=65535)
+    """REST API port (0 = any free port)."""
+    viser_host: str = "127.0.0.1"
+    viser_port: int = Field(8080, ge=0, le=65535)
+    """Port asked of viser; it silently takes the next free one when busy, so the server reads
+    the real port back and reports it in /api/health."""
+    viewer: bool = True
+    """Start the viser 3D view (off in API tests that do not need it)."""
+
+    map: str = "custom_house"
+    """Map loaded at start-up and used by runs that do not name one."""
+    speed: Speed = 1.0
+    """Pace of runs that do not give one."""
+    seed: int = 0
+
+    scene_hz: float = Field(30.0, gt=0, le=60)
+    """Upper bound of viser scene updates per wall second."""
+    snapshot_hz: float = Field(8.0, ge=1, le=30)
+    """Snapshots pushed to each websocket client per wall second (the issue asks 5-10)."""
+    lidar_rays: bool = False
+    """Draw the lidar rays in the 3D view."""
+
+    static_dir: Path = REPO_ROOT / "static"
+    fmea_path: Path = REPO_ROOT / "fmea.json"
+    command_timeout_s: float = Field(10.0, gt=0)
+    """How long a REST handler waits for the run owner to carry out a command."""

@@ -1,0 +1,103 @@
+"""Fixtures of the API tests: a real uvicorn server on free ports, started in a thread.
+
+`serve(settings)` starts `create_app(settings)` with uvicorn on a free port, waits until
+/api/health answers, yields the base URL and shuts the server down (the lifespan stops the run
+owner and viser). The test map is a small text grid with two rooms joined by a doorway.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+import uvicorn
+
+from app.api.app import create_app
+from app.config import Settings
+
+TEST_MAP = Path(__file__).parent / "two_rooms.txt"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def serve_app(settings: Settings, *, service=None) -> Iterator[str]:
+    """Run the app under uvicorn in a thread; yields "http://127.0.0.1:PORT"."""
+    port = free_port()
+    config = uvicorn.Config(
+        create_app(settings, service=service),
+        host="127.0.0.1",
+        port=port,
+        log_level="warning",
+        timeout_graceful_shutdown=1,
+    )
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, name="uvicorn-test", daemon=True)
+    thread.start()
+    base = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 30
+    while True:
+        if not thread.is_alive():
+            raise RuntimeError("uvicorn exited during start-up")
+        try:
+            if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
+                break
+        except httpx.HTTPError:
+            pass
+        if time.monotonic() > deadline:
+            raise RuntimeError("server did not answer /api/health within 30 s")
+        time.sleep(0.05)
+    try:
+        yield base
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
+
+
+def server_settings(**overrides) -> Settings:
+    """Settings for a test server: the small map, max speed, no viewer, free ports."""
+    values = {
+        "map": str(TEST_MAP),
+        "speed": "max",
+        "viewer": False,
+        "port": 0,
+        "viser_port": free_port(),
+        "snapshot_hz": 10.0,
+    }
+    values.update(overrides)
+    return Settings(**values)
+
+
+@pytest.fixture(scope="module")
+def server() -> Iterator[str]:
+    """One server for a test module (starting MuJoCo runs is the slow part, not the server)."""
+    with serve_app(server_settings()) as base:
+        yield base
+
+
+@pytest.fixture
+def serve():
+    """`serve(settings)`: a context manager running another server (see `serve_app`)."""
+    return serve_app
+
+
+@pytest.fixture
+def settings_for_tests():
+    """`settings_for_tests(**overrides)`: Settings for a test server (see `server_settings`)."""
+    return server_settings
+
+
+@pytest.fixture
+def client(server: str) -> Iterator[httpx.Client]:
+    with httpx.Client(base_url=server, timeout=30) as c:
+        yield c

@@ -1,0 +1,102 @@
+"""Anomaly placement: checks of clicked cells and the automatic choice of cells on the route."""
+
+from __future__ import annotations
+
+import pytest
+
+from app.api.errors import InvalidInput
+from app.api.placement import (
+    cable_ahead,
+    cable_between,
+    check_cell,
+    doorway_at,
+    next_doorway,
+)
+from app.maps import GridMap, find_doorways
+
+ROOMS = GridMap.from_text(
+    """
+#############
+#.....#.....#
+#.....#.....#
+#D..........#
+#.....#.....#
+#.....#.....#
+#############
+"""
+)
+DOORS = find_doorways(ROOMS)
+
+
+@pytest.mark.parametrize(
+    ("cell", "words"),
+    [((9, 1), "outside the map"), ((-1, 0), "outside the map"), ((0, 0), "inside a wall"),
+     ((3, 1), "the dock")],
+)  # fmt: skip
+def test_check_cell_names_the_field_and_the_problem(cell, words):
+    with pytest.raises(InvalidInput) as err:
+        check_cell(ROOMS, cell, "start")
+    assert err.value.field == "start"
+    assert words in err.value.detail and err.value.detail.startswith("start:")
+
+
+def test_unreachable_cell_is_rejected():
+    grid = GridMap.from_text("#####\n#D#.#\n#####")
+    with pytest.raises(InvalidInput, match="cannot be reached"):
+        check_cell(grid, (1, 3), "cell")
+
+
+def test_doorway_at_accepts_only_doorway_cells():
+    placed = doorway_at(ROOMS, DOORS, [3, 6])
+    assert placed.cells == ((3, 6),) and placed.doorway is DOORS[0]
+    with pytest.raises(InvalidInput, match="not a doorway cell") as err:
+        doorway_at(ROOMS, DOORS, [2, 3])
+    assert err.value.field == "cell"
+
+
+def test_cable_between_gives_the_straight_run_both_ends_included():
+    assert cable_between(ROOMS, [1, 2], [4, 2]).cells == ((1, 2), (2, 2), (3, 2), (4, 2))
+    assert cable_between(ROOMS, [2, 5], [2, 3]).cells == ((2, 5), (2, 4), (2, 3))
+
+
+@pytest.mark.parametrize(
+    ("start", "end", "field", "words"),
+    [([1, 2], [2, 3], "end", "diagonal"), ([1, 2], [1, 2], "end", "two different"),
+     ([2, 4], [2, 8], "end", "inside a wall"), ([1, 2], [0, 2], "end", "inside a wall"),
+     ([1, 20], [1, 2], "start", "outside")],
+)  # fmt: skip
+def test_cable_between_rejects(start, end, field, words):
+    with pytest.raises(InvalidInput) as err:
+        cable_between(ROOMS, start, end)
+    assert err.value.field == field and words in err.value.detail
+
+
+def test_cable_longer_than_ten_cells_is_rejected():
+    grid = GridMap.from_text("#" * 14 + "\n#D" + "." * 11 + "#\n" + "#" * 14)
+    with pytest.raises(InvalidInput, match="at most 10"):
+        cable_between(grid, [1, 2], [1, 12])
+
+
+def test_next_doorway_is_the_first_doorway_on_the_route():
+    route = [(3, 2), (3, 3), (3, 4), (3, 5), (3, 6), (3, 7)]
+    placed = next_doorway(ROOMS, DOORS, route)
+    assert placed.cells == ((3, 6),) and "4 cells ahead" in placed.reason
+    # A doorway the robot is about to enter right now is too late to place a threshold in.
+    with pytest.raises(InvalidInput) as err:
+        next_doorway(ROOMS, DOORS, [(3, 5), (3, 6), (3, 7)])
+    assert err.value.field == "type"
+
+
+def test_cable_ahead_lies_across_a_straight_stretch():
+    route = [(1, 1), (1, 2), (1, 3), (1, 4), (1, 5), (2, 5), (3, 5), (4, 5), (5, 5)]
+    placed = cable_ahead(ROOMS, route, robot_cell=(1, 1))
+    # The first cell at least three ahead with a straight route through it is (1, 4): the cable
+    # runs down its column (row 0 is wall), across the route, up to two cells each side.
+    assert placed.cells == ((1, 4), (2, 4), (3, 4))
+    assert "3 cells ahead" in placed.reason
+
+
+def test_cable_ahead_without_a_straight_stretch_asks_for_cells():
+    zigzag = [(1, 1), (1, 2), (2, 2), (2, 3), (3, 3), (3, 4), (4, 4), (4, 5), (5, 5)]
+    with pytest.raises(InvalidInput, match="give 'start' and 'end'"):
+        cable_ahead(ROOMS, zigzag, robot_cell=(1, 1))
