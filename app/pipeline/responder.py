@@ -1,0 +1,689 @@
+"""The responder node's central controller: detection -> FMEA row -> recovery -> coverage again.
+
+Section 4.5.3 of the dissertation, in-process and ticked once per control tick by the run loop
+(after the detectors, before the executor). On a detection that the FMEA table answers it puts
+the executor into error state, asks the standalone responder of that solution for instructions,
+hands the executor the tree name and the instructions, polls the tree, and on success ends the
+error state (replanning when enabled). A MANUAL solution, a cause whose solution has no
+responder yet, a plan that cannot be made and a recovery that fails all raise a manual
+intervention; the robot is held still until it is acknowledged (by a person, or `auto_ack_s`
+sim seconds later in headless runs) and the robot is upright, then coverage resumes.
+
+The executor is reached only through the small `RecoveryExecutor` protocol below, which
+`app.pipeline.executor.Executor` satisfies; unit tests use a fake.
+
+States (`ResponderState`): idle -> recovering -> idle, or -> awaiting_intervention -> idle. A
+detection arriving while the controller is busy is recorded but not acted on, except a cause
+with a MANUAL solution (a flip during a recovery), which aborts the recovery tree at once.
+Detection to response takes no tick at all: the response starts on the detection's own tick
+(`latency_ticks` is reported per response).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Collection, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from enum import StrEnum
+from typing import Any, ClassVar, Protocol
+
+from py_trees.common import Status
+
+from app.maps import Cell, GridMap
+from app.pipeline.detectors import Cause, Detection, DetectorBank, Observation, tilt_from_quat
+from app.pipeline.events import Event
+from app.pipeline.fmea import FmeaRow, FmeaTable, SolutionKind
+from app.pipeline.instructions import Instruction, moves_to_instructions
+from app.pipeline.responders import Responder, ResponseContext, ResponseError
+from app.pipeline.responders.manual import TREE as AWAIT_TREE
+
+
+class RecoveryExecutor(Protocol):
+    """What the controller needs of the executor (`Executor` implements it)."""
+
+    error_tree_status: Status
+    """Status of the tree last started with `run_tree`: RUNNING, then SUCCESS or FAILURE."""
+
+    @property
+    def cleaned(self) -> Collection[Cell]:
+        """Cells cleaned so far (the cable push direction depends on them)."""
+        ...
+
+    def enter_error_state(self, reason: str) -> None: ...
+
+    def run_tree(self, name: str, instructions: list[Instruction]) -> None: ...
+
+    def end_error_state(self, *, replan: bool) -> None: ...
+
+
+class ResponderState(StrEnum):
+    """What the controller is doing; the run state's detail while not idle."""
+
+    IDLE = "idle"
+    """Watching: coverage runs, detections are acted on."""
+    RECOVERING = "recovering"
+    """A recovery tree runs in the executor's error state."""
+    AWAITING_INTERVENTION = "awaiting_intervention"
+    """The robot is held still until a person acknowledges the intervention."""
+
+
+class ResponseOutcome(StrEnum):
+    """How a response ended."""
+
+    RUNNING = "running"
+    """Not finished yet."""
+    SUCCEEDED = "succeeded"
+    """The recovery tree succeeded (or, for a manual solution, the person acknowledged)."""
+    FAILED = "failed"
+    """The recovery tree failed; a manual intervention was raised."""
+    ABORTED = "aborted"
+    """Stopped by a more urgent detection (a flip during a recovery)."""
+    NO_RESPONDER = "no_responder"
+    """The FMEA solution has no responder yet; a manual intervention was raised."""
+    UNPLANNED = "unplanned"
+    """The responder could not make a plan; a manual intervention was raised."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Events
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class DetectionEvent(Event):
+    """A detector (or an injection) reported something; `handling` says what was done with it:
+    "responding", "busy" (another response is running) or "no_fmea_row"."""
+
+    kind: ClassVar[str] = "detection"
+    cause: str
+    source: str
+    cells: tuple[Cell, ...]
+    robot_cell: Cell | None
+    anomaly_id: str | None
+    tick: int
+    handling: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class FmeaMatchEvent(Event):
+    """The FMEA row that answers a detection."""
+
+    kind: ClassVar[str] = "fmea_match"
+    cause: str
+    solution_kind: str
+    solution: str
+    severity_kind: str
+    severity_level: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecoveryStartedEvent(Event):
+    """A recovery tree was handed to the executor."""
+
+    kind: ClassVar[str] = "recovery_started"
+    response_id: int
+    cause: str
+    tree: str
+    instructions: int
+    latency_ticks: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecoveryFinishedEvent(Event):
+    """A response ended (see ResponseOutcome)."""
+
+    kind: ClassVar[str] = "recovery_finished"
+    response_id: int
+    cause: str
+    tree: str
+    outcome: str
+    duration_s: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class InterventionRaisedEvent(Event):
+    """A person is asked to help."""
+
+    kind: ClassVar[str] = "intervention_raised"
+    intervention_id: int
+    cause: str
+    message: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class InterventionAckedEvent(Event):
+    """The intervention was acknowledged (`by` "person" or "auto")."""
+
+    kind: ClassVar[str] = "intervention_acked"
+    intervention_id: int
+    by: str
+    waited_s: float
+
+
+# ---------------------------------------------------------------------------------------------
+# Records (the run JSON's recoveries, interventions and detections)
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass
+class ResponseRecord:
+    """One response to one detection."""
+
+    id: int
+    detection: Detection
+    row: FmeaRow
+    tree: str
+    started_at: float
+    started_tick: int
+    instructions: int = 0
+    traversed_cells: tuple[Cell, ...] = ()
+    details: dict[str, Any] = field(default_factory=dict)
+    keep_clear: bool = False
+    outcome: ResponseOutcome = ResponseOutcome.RUNNING
+    finished_at: float | None = None
+    intervention_id: int | None = None
+
+    @property
+    def latency_ticks(self) -> int:
+        return self.started_tick - self.detection.tick
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "cause": self.detection.cause.value,
+            "solution": self.row.solution.to_dict(),
+            "severity": self.row.severity.to_dict(),
+            "tree": self.tree,
+            "detected_at": self.detection.sim_time,
+            "started_at": self.started_at,
+            "finished_at": self.finished_at,
+            "latency_ticks": self.latency_ticks,
+            "outcome": self.outcome.value,
+            "instructions": self.instructions,
+            "traversed_cells": [list(c) for c in self.traversed_cells],
+            "details": self.details,
+            "intervention_id": self.intervention_id,
+        }
+
+
+@dataclass
+class Intervention:
+    """A request for a person's help."""
+
+    id: int
+    cause: str
+    message: str
+    raised_at: float
+    response_id: int | None = None
+    acked_at: float | None = None
+    acked_by: str | None = None
+    resumed_at: float | None = None
+
+    @property
+    def acknowledged(self) -> bool:
+        return self.acked_at is not None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "cause": self.cause,
+            "message": self.message,
+            "raised_at": self.raised_at,
+            "acked_at": self.acked_at,
+            "acked_by": self.acked_by,
+            "resumed_at": self.resumed_at,
+            "response_id": self.response_id,
+        }
+
+
+class InterventionError(ValueError):
+    """An acknowledgement that does not match a pending intervention."""
+
+
+# ---------------------------------------------------------------------------------------------
+# The controller
+# ---------------------------------------------------------------------------------------------
+
+
+class RecoveryController:
+    """The responder node: runs one response at a time through the executor's error state.
+
+    Args:
+        fmea: the validated table.
+        responders: solution name -> responder (`app.pipeline.responders.default_responders()`).
+        executor: the executor (or any `RecoveryExecutor`).
+        grid: the map responders plan on.
+        replan: end recoveries with a new coverage plan (scenario "replan") rather than the
+            remaining original instructions.
+        auto_ack_s: acknowledge an intervention this many sim seconds after it was raised
+            (headless runs stand in for the person); None waits for `acknowledge`.
+        publish: event sink (`EventBus.publish`).
+        on_acknowledged: called with the intervention when it is acknowledged; the runtime
+            makes the person's help real there (`Simulator.right_robot()`).
+        detectors: the detector bank, whose oracles' anomaly cells are the hazards responders
+            route around.
+        tilt_limit: the robot counts as upright at or below this tilt with a wheel on the floor.
+        settled_by_person: causes whose anomaly the person deals with for good when they
+            acknowledge an intervention about it (a cable the robot could not move is picked
+            up): the oracle stops watching it, so the route does not run into it again and
+            again. A doorway threshold stays: the person only helped the robot over it once.
+    """
+
+    def __init__(
+        self,
+        fmea: FmeaTable,
+        responders: Mapping[str, Responder],
+        executor: RecoveryExecutor,
+        grid: GridMap,
+        *,
+        replan: bool = True,
+        auto_ack_s: float | None = None,
+        publish: Callable[[Event], None] | None = None,
+        on_acknowledged: Callable[[Intervention], None] | None = None,
+        detectors: DetectorBank | None = None,
+        tilt_limit: float = 0.4,
+        settled_by_person: Collection[Cause] = (Cause.CABLE, Cause.SEMI_STATIC_OBJECT),
+        wall_clock: Callable[[], float] = time.time,
+    ) -> None:
+        self.fmea = fmea
+        self.responders = dict(responders)
+        self.executor = executor
+        self.grid = grid
+        self.replan = replan
+        self.auto_ack_s = auto_ack_s
+        self.publish = publish
+        self.on_acknowledged = on_acknowledged
+        self.detectors = detectors
+        self.tilt_limit = tilt_limit
+        self.settled_by_person = frozenset(settled_by_person)
+        self._wall_clock = wall_clock
+        self.state = ResponderState.IDLE
+        self.responses: list[ResponseRecord] = []
+        self.interventions: list[Intervention] = []
+        self.detections: list[dict[str, Any]] = []
+        self._current: ResponseRecord | None = None
+        self._pending: Intervention | None = None
+        self._sim_time = 0.0
+        self._keep_clear: dict[str, frozenset[Cell]] = {}
+
+    # -- views ----------------------------------------------------------------------------
+
+    @property
+    def detail(self) -> str:
+        """The run state's detail: "" when idle, else the state's value."""
+        return "" if self.state is ResponderState.IDLE else self.state.value
+
+    @property
+    def pending_intervention(self) -> Intervention | None:
+        return self._pending
+
+    @property
+    def current_response(self) -> ResponseRecord | None:
+        return self._current
+
+    def keep_clear_cells(self) -> frozenset[Cell]:
+        """Cells later routes should keep off: where anomalies that a recovery moved out of the
+        way lie now (the oracle's current cells when the detector bank knows the anomaly, else
+        where the responder expected it to end up)."""
+        cells: set[Cell] = set()
+        current = self._anomaly_cells()
+        for key, expected in self._keep_clear.items():
+            cells |= current.get(key, expected)
+        return frozenset(cells)
+
+    def _anomaly_cells(self) -> dict[str, frozenset[Cell]]:
+        out: dict[str, frozenset[Cell]] = {}
+        if self.detectors is None:
+            return out
+        for cause in self.detectors.detectors:
+            oracle = self.detectors.oracle(cause)
+            if oracle is not None:
+                for anomaly in oracle.anomalies:
+                    out[anomaly.anomaly_id] = anomaly.cells
+        return out
+
+    def report(self) -> dict[str, list[dict[str, Any]]]:
+        """The run JSON's `recoveries`, `interventions` and `detections`."""
+        return {
+            "recoveries": [r.to_dict() for r in self.responses],
+            "interventions": [i.to_dict() for i in self.interventions],
+            "detections": list(self.detections),
+        }
+
+    # -- the tick -------------------------------------------------------------------------
+
+    def tick(self, obs: Observation, detections: Sequence[Detection] = ()) -> None:
+        """One control tick: act on this tick's detections, poll the running response."""
+        self._sim_time = obs.sim_time
+        rows = {id(d): self.fmea.lookup(d.cause) for d in detections}
+        chosen = self._choose(detections, rows)
+        for d in detections:
+            if rows[id(d)] is None:
+                handling = "no_fmea_row"
+            else:
+                handling = "responding" if d is chosen else "busy"
+            self._record_detection(d, handling)
+        if chosen is not None:
+            row = rows[id(chosen)]
+            assert row is not None
+            self._respond(chosen, row, obs)
+            return
+        if self.state is ResponderState.RECOVERING:
+            self._poll_recovery()
+        if self.state is ResponderState.AWAITING_INTERVENTION:
+            self._poll_intervention(obs)
+
+    def _choose(
+        self, detections: Sequence[Detection], rows: Mapping[int, FmeaRow | None]
+    ) -> Detection | None:
+        """The detection to act on now: the most severe answered one (first on ties). While
+        busy, only a MANUAL-solution cause is acted on, and in awaiting only when the pending
+        intervention has already been acknowledged (the person is not there any more)."""
+        answered = [(d, row) for d in detections if (row := rows[id(d)]) is not None]
+        if self.state is not ResponderState.IDLE:
+            answered = [(d, row) for d, row in answered if row.solution.kind is SolutionKind.MANUAL]
+            if self.state is ResponderState.AWAITING_INTERVENTION and not (
+                self._pending is not None and self._pending.acknowledged
+            ):
+                return None
+        if not answered:
+            return None
+        return max(answered, key=lambda pair: pair[1].severity.level.rank)[0]
+
+    def _record_detection(self, d: Detection, handling: str) -> None:
+        entry = d.to_dict()
+        entry["handling"] = handling
+        self.detections.append(entry)
+        self._emit(
+            DetectionEvent,
+            cause=d.cause.value,
+            source=d.source.value,
+            cells=d.cells,
+            robot_cell=d.robot_cell,
+            anomaly_id=d.anomaly_id,
+            tick=d.tick,
+            handling=handling,
+        )
+
+    # -- starting a response --------------------------------------------------------------
+
+    def _respond(self, detection: Detection, row: FmeaRow, obs: Observation) -> None:
+        solution = row.solution
+        self._emit(
+            FmeaMatchEvent,
+            cause=row.cause.value,
+            solution_kind=solution.kind.value,
+            solution=solution.name,
+            severity_kind=row.severity.kind.value,
+            severity_level=row.severity.level.value,
+        )
+        if self._current is not None:
+            self._finish(ResponseOutcome.ABORTED)
+        if self._pending is not None and self._pending.acknowledged:
+            self._pending = None
+        self.executor.enter_error_state(detection.cause.value)
+        record = ResponseRecord(
+            id=len(self.responses) + 1,
+            detection=detection,
+            row=row,
+            tree=solution.name if solution.kind is SolutionKind.BT else AWAIT_TREE,
+            started_at=obs.sim_time,
+            started_tick=obs.tick,
+        )
+        self.responses.append(record)
+        self._current = record
+        responder = self.responders.get(solution.name)
+        if responder is None:
+            self._fail(
+                ResponseOutcome.NO_RESPONDER,
+                f"No responder for solution '{solution.name}' (cause {row.cause.value}) yet: "
+                "please help the robot past it, then acknowledge",
+            )
+            return
+        ctx = ResponseContext(
+            grid=self.grid,
+            detection=detection,
+            solution=solution,
+            robot_cell=obs.cell,
+            pose=obs.pose,
+            cleaned=frozenset(self.executor.cleaned),
+            planned_cells=obs.planned_cells,
+            hazard_cells=self._hazards(detection),
+            replan=self.replan,
+        )
+        try:
+            plan = responder.plan(ctx)
+        except ResponseError as exc:
+            self._fail(
+                ResponseOutcome.UNPLANNED,
+                f"Recovery '{solution.name}' for {row.cause.value} could not be planned ({exc}): "
+                "please help the robot, then acknowledge",
+            )
+            return
+        record.tree = plan.tree
+        record.instructions = len(plan.instructions)
+        record.traversed_cells = plan.traversed_cells
+        record.details = dict(plan.details)
+        record.keep_clear = plan.keep_clear
+        if plan.intervention is not None:
+            self._hold_still()
+            self._raise(plan.intervention, record)
+            return
+        try:
+            self.executor.run_tree(plan.tree, list(plan.instructions))
+        except (KeyError, RuntimeError) as exc:
+            self._fail(
+                ResponseOutcome.UNPLANNED,
+                f"Recovery tree '{plan.tree}' could not be started ({exc}): please help the "
+                "robot, then acknowledge",
+            )
+            return
+        self.state = ResponderState.RECOVERING
+        self._emit(
+            RecoveryStartedEvent,
+            response_id=record.id,
+            cause=row.cause.value,
+            tree=plan.tree,
+            instructions=len(plan.instructions),
+            latency_ticks=record.latency_ticks,
+        )
+
+    def _hazards(self, detection: Detection) -> frozenset[Cell]:
+        cells: set[Cell] = set(self.keep_clear_cells())
+        for anomaly_id, anomaly_cells in self._anomaly_cells().items():
+            if anomaly_id != detection.anomaly_id:
+                cells |= anomaly_cells
+        return frozenset(cells - set(detection.cells))
+
+    def _hold_still(self) -> None:
+        # The await tree only keeps the robot stopped; without it the executor's error state
+        # holds the robot still as well, so a registry without it is not an error.
+        try:
+            self.executor.run_tree(AWAIT_TREE, [])
+        except (KeyError, RuntimeError):
+            pass
+
+    # -- polling --------------------------------------------------------------------------
+
+    def _poll_recovery(self) -> None:
+        status = self.executor.error_tree_status
+        if status is Status.RUNNING:
+            return
+        record = self._current
+        assert record is not None
+        if status is Status.SUCCESS:
+            if record.keep_clear:
+                key = record.detection.anomaly_id or f"response_{record.id}"
+                expected = record.details.get("expected_cable_cells", record.detection.cells)
+                self._keep_clear[key] = frozenset((int(r), int(c)) for r, c in expected)
+            self._finish(ResponseOutcome.SUCCEEDED)
+            self.state = ResponderState.IDLE
+            self.executor.end_error_state(replan=self.replan)
+            return
+        self._fail(
+            ResponseOutcome.FAILED,
+            f"Recovery '{record.tree}' for {record.detection.cause.value} failed: please help "
+            "the robot, then acknowledge",
+        )
+
+    def _poll_intervention(self, obs: Observation) -> None:
+        pending = self._pending
+        if pending is None:
+            self.state = ResponderState.IDLE
+            self.executor.end_error_state(replan=self.replan)
+            return
+        if (
+            not pending.acknowledged
+            and self.auto_ack_s is not None
+            and obs.sim_time - pending.raised_at >= self.auto_ack_s - 1e-9
+        ):
+            self.acknowledge(pending.id, by="auto")
+        if pending.acknowledged and self._upright(obs):
+            pending.resumed_at = obs.sim_time
+            self._pending = None
+            if self._current is not None:
+                self._finish(ResponseOutcome.SUCCEEDED)
+            self.state = ResponderState.IDLE
+            self.executor.end_error_state(replan=self.replan)
+
+    def _upright(self, obs: Observation) -> bool:
+        return tilt_from_quat(obs.imu.quat) <= self.tilt_limit and any(obs.contacts.wheels_on_floor)
+
+    # -- interventions --------------------------------------------------------------------
+
+    def acknowledge(
+        self, intervention_id: int | None = None, *, by: str = "person"
+    ) -> Intervention:
+        """Acknowledge the pending intervention (the person has helped).
+
+        Coverage resumes on the next tick on which the robot is upright. Raises
+        InterventionError when nothing is pending or the id is not the pending one.
+        """
+        pending = self._pending
+        if pending is None or pending.acknowledged:
+            raise InterventionError("no intervention is waiting for an acknowledgement")
+        if intervention_id is not None and intervention_id != pending.id:
+            raise InterventionError(
+                f"intervention {intervention_id} is not pending (pending: {pending.id})"
+            )
+        pending.acked_at = self._sim_time
+        pending.acked_by = by
+        self._settle(pending)
+        self._emit(
+            InterventionAckedEvent,
+            intervention_id=pending.id,
+            by=by,
+            waited_s=self._sim_time - pending.raised_at,
+        )
+        if self.on_acknowledged is not None:
+            self.on_acknowledged(pending)
+        return pending
+
+    def _settle(self, intervention: Intervention) -> None:
+        record = next((r for r in self.responses if r.id == intervention.response_id), None)
+        if record is None or record.detection.cause not in self.settled_by_person:
+            return
+        anomaly_id = record.detection.anomaly_id
+        if self.detectors is None or anomaly_id is None:
+            return
+        oracle = self.detectors.oracle(record.detection.cause)
+        if oracle is not None:
+            oracle.resolve(anomaly_id)
+
+    def _raise(self, message: str, record: ResponseRecord) -> None:
+        intervention = Intervention(
+            id=len(self.interventions) + 1,
+            cause=record.detection.cause.value,
+            message=message,
+            raised_at=self._sim_time,
+            response_id=record.id,
+        )
+        record.intervention_id = intervention.id
+        self.interventions.append(intervention)
+        self._pending = intervention
+        self.state = ResponderState.AWAITING_INTERVENTION
+        self._emit(
+            InterventionRaisedEvent,
+            intervention_id=intervention.id,
+            cause=intervention.cause,
+            message=message,
+        )
+
+    def _fail(self, outcome: ResponseOutcome, message: str) -> None:
+        """End the current response with `outcome` and ask a person instead."""
+        record = self._current
+        assert record is not None
+        self._finish(outcome)
+        self._hold_still()
+        self._raise(message, record)
+
+    def _finish(self, outcome: ResponseOutcome) -> None:
+        record = self._current
+        if record is None:
+            return
+        record.outcome = outcome
+        record.finished_at = self._sim_time
+        self._current = None
+        self._emit(
+            RecoveryFinishedEvent,
+            response_id=record.id,
+            cause=record.detection.cause.value,
+            tree=record.tree,
+            outcome=outcome.value,
+            duration_s=self._sim_time - record.started_at,
+        )
+
+    def _emit(self, event_type: type[Event], **fields: Any) -> None:
+        if self.publish is not None:
+            self.publish(
+                event_type(sim_time=self._sim_time, wall_time=self._wall_clock(), **fields)
+            )
+
+
+# ---------------------------------------------------------------------------------------------
+# Routes that keep off moved anomalies
+# ---------------------------------------------------------------------------------------------
+
+
+def planners_avoiding(
+    grid: GridMap, keep_clear: Callable[[], Collection[Cell]], planner: str | None = None
+) -> tuple[
+    Callable[[Cell, frozenset[Cell]], list[Instruction]], Callable[[Cell, Cell], list[Cell]]
+]:
+    """`plan_route` and `path_to` for the executor that plan on the map without the cells
+    `keep_clear()` returns (`RecoveryController.keep_clear_cells`), so the replanned route and
+    the trip to the dock go around a cable that a recovery pushed out of the way.
+
+    Those cells are either cleaned already or were swept by the recovery, so dropping them from
+    the plan's targets loses nothing. Falls back to the whole map when the robot or the goal
+    would be cut off.
+    """
+    from app.pipeline import planner as planning
+
+    name = planner or planning.DEFAULT_PLANNER
+
+    def narrowed() -> GridMap:
+        cells = [c for c in keep_clear() if grid.in_bounds(c) and c != grid.dock]
+        if not cells:
+            return grid
+        free = grid.free.copy()
+        for cell in cells:
+            free[cell] = False
+        return replace(grid, free=free)
+
+    def plan_route(start: Cell, cleaned: frozenset[Cell]) -> list[Instruction]:
+        for candidate in (narrowed(), grid):
+            try:
+                plan = planning.plan_coverage(candidate, start, cleaned=cleaned, planner=name)
+            except ValueError:
+                continue
+            return moves_to_instructions(start, plan.moves)
+        raise ValueError(f"no coverage plan from {start} on map {grid.name!r}")
+
+    def path_to(a: Cell, b: Cell) -> list[Cell]:
+        try:
+            return planning.shortest_path(narrowed(), a, b)
+        except ValueError:
+            return planning.shortest_path(grid, a, b)
+
+    return plan_route, path_to

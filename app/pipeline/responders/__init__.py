@@ -1,0 +1,40 @@
+"""The standalone responders, one per FMEA solution, in an explicit registry.
+
+`RESPONDERS` maps a solution's name (`Solution.name`: the tree name of a BT solution, "manual"
+for every MANUAL one) to the responder that plans it. A BT solution whose tree has no entry here
+(retreat_and_navigate_around, perpendicular_alignment_and_speed) has no responder yet: the
+controller raises a manual intervention saying so.
+"""
+
+from __future__ import annotations
+
+from app.pipeline.responders.base import (
+    Responder,
+    ResponseContext,
+    ResponseError,
+    ResponsePlan,
+)
+from app.pipeline.responders.cable import CableResponder
+from app.pipeline.responders.doorway import DoorwayResponder
+from app.pipeline.responders.manual import ManualResponder
+
+
+def default_responders() -> dict[str, Responder]:
+    """A fresh registry (responders keep per-map caches, so each run builds its own)."""
+    return {
+        DoorwayResponder.name: DoorwayResponder(),
+        CableResponder.name: CableResponder(),
+        ManualResponder.name: ManualResponder(),
+    }
+
+
+__all__ = [
+    "CableResponder",
+    "DoorwayResponder",
+    "ManualResponder",
+    "Responder",
+    "ResponseContext",
+    "ResponseError",
+    "ResponsePlan",
+    "default_responders",
+]

@@ -1,0 +1,152 @@
+"""Doorway recovery: choice of doorway and lane, the target cells and the crossing instructions."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from app.maps import GridMap, find_doorways, load_map
+from app.pipeline.detectors import Cause, Detection
+from app.pipeline.fmea import Solution, SolutionKind
+from app.pipeline.instructions import InstructionKind, Move
+from app.pipeline.responders.base import ResponseContext, ResponseError
+from app.pipeline.responders.doorway import (
+    DoorwayResponder,
+    choose_doorway,
+    crossing_instructions,
+    plan_crossing,
+)
+from app.pipeline.robot_io import Pose2D
+
+# The situation of the dissertation's Figure 4.6: a house with potential doorways (a one-cell gap
+# in the wall between the two upper rooms, a two-cell door down to the hall), the robot 'R'.
+HOUSE = """
+###############
+#......#......#
+#......#......#
+#.............#
+#......#......#
+#......#......#
+####..#########
+#.............#
+#D............#
+###############
+"""
+SOLUTION = Solution(SolutionKind.BT, tree="perpendicular_alignment_to_doorway")
+
+
+def _ctx(grid, robot, cells=(), cleaned=frozenset(), entering=None) -> ResponseContext:
+    evidence = {"entering": list(entering)} if entering else {}
+    detection = Detection(Cause.DOORWAY_BOUNDARY, tuple(cells), evidence, 0.0, robot_cell=robot)
+    x, y = grid.cell_to_world(robot)
+    return ResponseContext(grid, detection, SOLUTION, robot, Pose2D(x, y, 0.0), cleaned=cleaned)
+
+
+def test_find_doorways_on_the_figure_4_6_map():
+    grid = GridMap.from_text(HOUSE)
+    doors = {d.cells: d.passage for d in find_doorways(grid)}
+    assert doors == {((3, 7),): "horizontal", ((6, 4), (6, 5)): "vertical"}
+
+
+def test_closest_doorway_and_its_target_cell_two_out_on_the_robots_side():
+    grid = GridMap.from_text(HOUSE)
+    doors = find_doorways(grid)
+    robot = (2, 5)
+    door = choose_doorway(doors, robot)
+    assert door is not None and door.cells == ((3, 7),)
+    crossing = plan_crossing(grid, door, robot)
+    # Horizontal passage, robot on the left: target T two cells left of the gap, exit two right.
+    assert crossing.travel is Move.RIGHT
+    assert (crossing.approach_cell, crossing.exit_cell) == ((3, 5), (3, 9))
+    assert crossing.heading == 0.0
+    plan = DoorwayResponder().plan(_ctx(grid, robot, cells=door.cells))
+    kinds = [(i.kind, i.cell, i.move) for i in plan.instructions]
+    assert kinds == [
+        (InstructionKind.MOVE, (3, 5), Move.DOWN),
+        (InstructionKind.TURN_TO, None, None),
+        *[(InstructionKind.MOVE, (3, c), Move.RIGHT) for c in range(6, 10)],
+    ]
+    assert plan.instructions[1].heading == 0.0
+    assert plan.tree == "perpendicular_alignment_to_doorway"
+    # It crosses the gap itself and ends two cells beyond.
+    assert plan.traversed_cells == ((2, 5), (3, 5), (3, 6), (3, 7), (3, 8), (3, 9))
+
+
+def test_two_cell_door_from_below_crosses_one_lane_straight():
+    grid = GridMap.from_text(HOUSE)
+    robot = (7, 11)
+    plan = DoorwayResponder().plan(_ctx(grid, robot))
+    d = plan.details
+    assert d["doorway"] == [[6, 4], [6, 5]] and d["travel"] == "up"
+    # Both lanes touch a jamb in this cell-exact map; lane 5 is nearer the robot.
+    assert d["lane"] == 5 and d["approach_cell"] == [8, 5] and d["exit_cell"] == [4, 5]
+    assert d["clearance_m"] == pytest.approx(0.0)
+    kinds = [i.kind for i in plan.instructions]
+    turn = kinds.index(InstructionKind.TURN_TO)
+    assert plan.instructions[turn].heading == pytest.approx(math.pi / 2)
+    across = [i.cell for i in plan.instructions[turn + 1 :]]
+    assert across == [(7, 5), (6, 5), (5, 5), (4, 5)]
+    # The route to the target stays off the door cells; the crossing cleans lane 5 only.
+    to_target = [i.cell for i in plan.instructions[:turn]]
+    assert to_target[-1] == (8, 5) and not {(6, 4), (6, 5)} & set(to_target)
+    assert (6, 5) in plan.traversed_cells and (6, 4) not in plan.traversed_cells
+
+
+def test_a_lane_with_room_to_spare_is_crossed_on_its_centre_line():
+    grid = load_map("small_house")
+    door = next(d for d in find_doorways(grid) if (18, 32) in d.cells)
+    crossing = plan_crossing(grid, door, (17, 32), entering=(18, 32))
+    # Lane 32 of this three-cell door has 15 cm of floor beyond it and lane 31 on the other side.
+    assert crossing.lane == 32 and crossing.clearance_m == pytest.approx(0.15)
+
+
+def test_a_cleaned_lane_gives_way_to_the_other():
+    grid = GridMap.from_text(HOUSE)
+    door = next(d for d in find_doorways(grid) if len(d.cells) == 2)
+    crossing = plan_crossing(grid, door, (7, 11), cleaned=frozenset({(6, 5)}))
+    assert crossing.lane == 4 and crossing.approach_cell == (8, 4)
+    # The lane the route was entering wins a tie.
+    crossing = plan_crossing(grid, door, (7, 11), entering=(6, 4))
+    assert crossing.lane == 4
+
+
+def test_the_doorway_holding_the_anomaly_wins_over_the_closest():
+    grid = GridMap.from_text(HOUSE)
+    doors = find_doorways(grid)
+    assert choose_doorway(doors, (2, 5), ((6, 4), (6, 5))).cells == ((6, 4), (6, 5))
+    assert choose_doorway([], (2, 5)) is None
+
+
+def test_target_one_cell_out_when_the_floor_ends_sooner():
+    grid = GridMap.from_text("#########\n#D......#\n#.......#\n###.#####\n#.......#\n#########")
+    (door,) = find_doorways(grid)
+    assert door.cells == ((3, 3),)
+    crossing = plan_crossing(grid, door, (2, 6))
+    assert crossing.travel is Move.DOWN
+    assert (crossing.approach_cell, crossing.exit_cell) == ((1, 3), (4, 3))
+    assert [i.cell for i in crossing_instructions(crossing)[1:]] == [(2, 3), (3, 3), (4, 3)]
+
+
+def test_robot_on_the_door_itself_crosses_towards_where_its_route_was_going():
+    grid = GridMap.from_text(HOUSE)
+    door = next(d for d in find_doorways(grid) if len(d.cells) == 2)
+    crossing = plan_crossing(grid, door, (6, 4), entering=(5, 4))
+    assert crossing.travel is Move.UP and crossing.approach_cell[0] == 8
+
+
+def test_crossing_a_real_door_uses_the_pixel_opening():
+    grid = load_map("custom_house")
+    door = next(d for d in find_doorways(grid) if d.cells == ((11, 6), (11, 7)))
+    crossing = plan_crossing(grid, door, (13, 6))
+    # The opening is 0.8 m (5 cm of free pixels beyond each door cell): 5 cm beside the lane.
+    assert crossing.clearance_m == pytest.approx(0.05, abs=1e-6)
+    assert crossing.travel is Move.UP
+    assert crossing.approach_cell == (13, crossing.lane)
+    assert crossing_instructions(crossing)[-1].cell == (9, crossing.lane)
+
+
+def test_no_doorway_is_a_response_error():
+    grid = GridMap.from_text("D....\n.....")
+    with pytest.raises(ResponseError, match="no doorway"):
+        DoorwayResponder().plan(_ctx(grid, (1, 1)))

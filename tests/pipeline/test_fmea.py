@@ -1,0 +1,115 @@
+"""FMEA table: the bundled seven rows load; every kind of bad input is an error naming the row."""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+import pytest
+
+from app.pipeline.detectors import Cause
+from app.pipeline.fmea import (
+    FmeaError,
+    FmeaTable,
+    SeverityKind,
+    SeverityLevel,
+    SolutionKind,
+    load_fmea,
+)
+from app.pipeline.recovery_trees import known_tree_names
+
+FMEA_JSON = Path(__file__).resolve().parents[2] / "fmea.json"
+TREES = known_tree_names()
+
+
+def _bundled() -> dict:
+    return json.loads(FMEA_JSON.read_text())
+
+
+def test_bundled_table_has_the_seven_causes_of_the_original():
+    table = load_fmea(FMEA_JSON, known_trees=TREES)
+    assert [row.cause for row in table] == [
+        Cause.DOORWAY_BOUNDARY,
+        Cause.CABLE,
+        Cause.WHEELS_OFF_GROUND,
+        Cause.SHEAR_CLIFF,
+        Cause.SMALL_SURFACE_CHANGE,
+        Cause.WHEEL_SLIPPAGE,
+        Cause.SEMI_STATIC_OBJECT,
+    ]
+    doorway = table.lookup("doorway_boundary")
+    assert doorway is not None and doorway.solution.tree == "perpendicular_alignment_to_doorway"
+    cable = table.lookup(Cause.CABLE)
+    assert cable is not None and cable.solution.name == "move_cable"
+    flip = table.lookup(Cause.WHEELS_OFF_GROUND)
+    assert flip is not None
+    assert flip.solution.kind is SolutionKind.MANUAL
+    assert flip.solution.message == "Place robot upright"
+    assert flip.solution.name == "manual"
+    assert flip.severity.kind is SeverityKind.PERMANENT
+    assert flip.severity.level is SeverityLevel.ERROR
+    slippage = table.lookup(Cause.WHEEL_SLIPPAGE)
+    assert slippage is not None and slippage.abnormal_skill == "check_progress"
+
+
+def test_round_trip_through_to_dict():
+    table = load_fmea(FMEA_JSON, known_trees=TREES)
+    again = FmeaTable.from_dict(table.to_dict(), known_trees=TREES)
+    assert again == table
+    assert table.to_dict()["rows"] == _bundled()["rows"]
+
+
+def test_unknown_tree_names_the_row():
+    data = _bundled()
+    data["rows"][1]["solution"]["tree"] = "wiggle_free"
+    with pytest.raises(FmeaError, match=r"row 1 \(cable\).*unknown tree 'wiggle_free'"):
+        FmeaTable.from_dict(data, known_trees=TREES)
+
+
+def test_tree_names_are_checked_against_what_the_caller_knows():
+    with pytest.raises(FmeaError, match=r"row 0 \(doorway_boundary\)"):
+        FmeaTable.from_dict(_bundled(), known_trees={"move_cable"})
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda d: d["rows"][2].update(cause="gremlins"), r"row 2.*'cause'.*gremlins"),
+        (lambda d: d["rows"][3].pop("severity"), r"row 3 \(shear_cliff\): missing field"),
+        (lambda d: d["rows"][0].update(colour="red"), r"row 0.*unknown field.*colour"),
+        (lambda d: d["rows"][4]["severity"].update(level="fatal"), r"row 4.*severity.level"),
+        (lambda d: d["rows"][5]["severity"].update(kind="sometimes"), r"row 5.*severity.kind"),
+        (lambda d: d["rows"][6]["solution"].update(message=" "), r"row 6.*solution.message"),
+        (lambda d: d["rows"][0]["solution"].update(kind="pray"), r"row 0.*solution.kind"),
+        (lambda d: d["rows"][1]["solution"].pop("tree"), r"row 1.*solution.tree"),
+        (lambda d: d["rows"][0].update(abnormal_skill=""), r"row 0.*abnormal_skill"),
+        (lambda d: d["rows"].append(copy.deepcopy(d["rows"][0])), r"row 7.*already.*row 0"),
+        (lambda d: d.update(rows={}), r"'rows' must be a list"),
+        (lambda d: d.update(version=2), r"'version'"),
+        (lambda d: d["rows"].__setitem__(2, "oops"), r"row 2: must be an object"),
+    ],
+)
+def test_bad_tables_are_rejected_with_the_row_and_field(edit, message):
+    data = _bundled()
+    edit(data)
+    with pytest.raises(FmeaError, match=message):
+        FmeaTable.from_dict(data, known_trees=TREES)
+
+
+def test_file_errors_name_the_file(tmp_path):
+    missing = tmp_path / "nope.json"
+    with pytest.raises(FmeaError, match="nope.json: cannot read"):
+        load_fmea(missing, known_trees=TREES)
+    broken = tmp_path / "broken.json"
+    broken.write_text('{"rows": [')
+    with pytest.raises(FmeaError, match="broken.json: not valid JSON"):
+        load_fmea(broken, known_trees=TREES)
+
+
+def test_lookup_of_a_cause_without_a_row_is_none():
+    data = _bundled()
+    data["rows"] = data["rows"][:2]
+    table = FmeaTable.from_dict(data, known_trees=TREES)
+    assert table.lookup(Cause.WHEELS_OFF_GROUND) is None
+    assert table.trees() == {"perpendicular_alignment_to_doorway", "move_cable"}

@@ -1,0 +1,380 @@
+"""The responder controller's state machine (fake executor), and whole recoveries run through
+the real executor on the kinematic robot."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from py_trees.common import Status
+
+from app.maps import GridMap
+from app.pipeline.detectors import (
+    Cause,
+    Detection,
+    DetectionSource,
+    InjectedAnomaly,
+    Observation,
+    build_detectors,
+)
+from app.pipeline.events import EventBus
+from app.pipeline.executor import Executor, ExecutorMode
+from app.pipeline.fmea import load_fmea
+from app.pipeline.instructions import InstructionKind
+from app.pipeline.kinematic import KinematicRobot
+from app.pipeline.recovery_trees import all_trees, known_tree_names
+from app.pipeline.responder import (
+    InterventionError,
+    RecoveryController,
+    ResponderState,
+    ResponseOutcome,
+    planners_avoiding,
+)
+from app.pipeline.responders import default_responders
+from app.pipeline.robot_io import Contacts, ImuReading, Pose2D
+
+FMEA = load_fmea(Path(__file__).resolve().parents[2] / "fmea.json", known_trees=known_tree_names())
+
+ROOMS = """
+##########
+#........#
+#........#
+#D.......#
+#........#
+####..####
+#........#
+#........#
+#........#
+##########
+"""
+
+
+class FakeExecutor:
+    """Records the controller's calls; the test sets `error_tree_status`."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple] = []
+        self.error_tree_status = Status.INVALID
+        self.cleaned: set[tuple[int, int]] = set()
+
+    def enter_error_state(self, reason: str) -> None:
+        self.calls.append(("enter", reason))
+
+    def run_tree(self, name, instructions) -> None:
+        self.calls.append(("run", name, len(instructions)))
+        self.error_tree_status = Status.RUNNING
+
+    def end_error_state(self, *, replan: bool) -> None:
+        self.calls.append(("end", replan))
+
+
+def observe(tick: int, cell=(4, 4), tilt: float = 0.0) -> Observation:
+    return Observation(
+        tick=tick,
+        sim_time=tick * 0.05,
+        pose=Pose2D(0.0, 0.0, 0.0),
+        imu=ImuReading((math.cos(tilt / 2), math.sin(tilt / 2), 0.0, 0.0), (0, 0, 0), (0, 0, 0)),
+        contacts=Contacts(False, (True, True)),
+        cell=cell,
+    )
+
+
+def door_detection(tick: int) -> Detection:
+    return Detection(
+        Cause.DOORWAY_BOUNDARY,
+        ((5, 4), (5, 5)),
+        {"entering": [5, 4]},
+        tick * 0.05,
+        tick=tick,
+        robot_cell=(3, 4),
+        anomaly_id="door",
+        source=DetectionSource.ORACLE,
+    )
+
+
+def flip_detection(tick: int) -> Detection:
+    return Detection(Cause.WHEELS_OFF_GROUND, (), {}, tick * 0.05, tick=tick, robot_cell=(4, 4))
+
+
+def make(replan=True, auto_ack_s=None, acked=None):
+    grid = GridMap.from_text(ROOMS)
+    ex = FakeExecutor()
+    bus = EventBus()
+    ctl = RecoveryController(
+        FMEA,
+        default_responders(),
+        ex,
+        grid,
+        replan=replan,
+        auto_ack_s=auto_ack_s,
+        publish=bus.publish,
+        on_acknowledged=acked,
+    )
+    return ctl, ex, bus
+
+
+def test_bt_recovery_runs_in_error_state_and_ends_with_a_replan():
+    ctl, ex, bus = make(replan=True)
+    ctl.tick(observe(10, cell=(3, 4)), [door_detection(10)])
+    assert ctl.state is ResponderState.RECOVERING and ctl.detail == "recovering"
+    assert ex.calls[0] == ("enter", "doorway_boundary")
+    assert ex.calls[1][:2] == ("run", "perpendicular_alignment_to_doorway")
+    record = ctl.current_response
+    assert record is not None and record.latency_ticks == 0
+    ctl.tick(observe(11, cell=(3, 4)))
+    assert ctl.state is ResponderState.RECOVERING and len(ex.calls) == 2
+    ex.error_tree_status = Status.SUCCESS
+    ctl.tick(observe(12))
+    assert ctl.state is ResponderState.IDLE and ctl.detail == ""
+    assert ex.calls[-1] == ("end", True)
+    assert [e.kind for e in bus.history()] == [
+        "detection",
+        "fmea_match",
+        "recovery_started",
+        "recovery_finished",
+    ]
+    report = ctl.report()
+    (rec,) = report["recoveries"]
+    assert rec["outcome"] == "succeeded" and rec["latency_ticks"] == 0
+    assert rec["details"]["approach_cell"] == [3, 4]
+    assert report["detections"][0]["handling"] == "responding"
+
+
+def test_without_replanning_the_remaining_instructions_resume():
+    ctl, ex, _ = make(replan=False)
+    ctl.tick(observe(1, cell=(3, 4)), [door_detection(1)])
+    ex.error_tree_status = Status.SUCCESS
+    ctl.tick(observe(2))
+    assert ex.calls[-1] == ("end", False)
+
+
+def test_failed_recovery_asks_a_person_and_resumes_after_the_ack():
+    acked = []
+    ctl, ex, bus = make(acked=acked.append)
+    ctl.tick(observe(1, cell=(3, 4)), [door_detection(1)])
+    ex.error_tree_status = Status.FAILURE
+    ctl.tick(observe(2))
+    assert ctl.state is ResponderState.AWAITING_INTERVENTION
+    assert ex.calls[-1] == ("run", "await_manual_intervention", 0)
+    pending = ctl.pending_intervention
+    assert pending is not None and "failed" in pending.message
+    ctl.tick(observe(3))
+    assert ctl.state is ResponderState.AWAITING_INTERVENTION  # nobody has come yet
+    with pytest.raises(InterventionError, match="not pending"):
+        ctl.acknowledge(pending.id + 1)
+    ctl.acknowledge(pending.id)
+    assert acked == [pending] and pending.acked_by == "person"
+    with pytest.raises(InterventionError, match="no intervention"):
+        ctl.acknowledge()
+    ctl.tick(observe(4))
+    assert ctl.state is ResponderState.IDLE and ex.calls[-1] == ("end", True)
+    assert ctl.responses[0].outcome is ResponseOutcome.FAILED
+    kinds = [e.kind for e in bus.history()]
+    assert kinds[-3:] == ["recovery_finished", "intervention_raised", "intervention_acked"]
+
+
+def test_flip_waits_for_the_ack_and_an_upright_robot():
+    ctl, ex, _ = make(auto_ack_s=30.0)
+    ctl.tick(observe(100, tilt=3.0), [flip_detection(100)])
+    assert ctl.state is ResponderState.AWAITING_INTERVENTION
+    assert ex.calls == [("enter", "wheels_off_ground"), ("run", "await_manual_intervention", 0)]
+    pending = ctl.pending_intervention
+    assert pending is not None and pending.message == "Place robot upright"
+    ctl.tick(observe(699, tilt=3.0))  # 29.95 s later: not yet
+    assert not pending.acknowledged
+    ctl.tick(observe(700, tilt=3.0))  # 30 s: the stand-in person acknowledges...
+    assert pending.acked_by == "auto" and pending.acked_at == pytest.approx(35.0)
+    assert ctl.state is ResponderState.AWAITING_INTERVENTION  # ...but it is still upside down
+    ctl.tick(observe(701, tilt=0.05))
+    assert ctl.state is ResponderState.IDLE and ex.calls[-1] == ("end", True)
+    (intervention,) = ctl.report()["interventions"]
+    assert intervention["resumed_at"] == pytest.approx(35.05)
+    assert ctl.responses[0].outcome is ResponseOutcome.SUCCEEDED
+
+
+def test_a_flip_during_a_recovery_aborts_it():
+    ctl, ex, _ = make()
+    ctl.tick(observe(1, cell=(3, 4)), [door_detection(1)])
+    ctl.tick(observe(2, tilt=2.5), [flip_detection(2), door_detection(2)])
+    assert ctl.state is ResponderState.AWAITING_INTERVENTION
+    assert [r.outcome for r in ctl.responses] == [ResponseOutcome.ABORTED, ResponseOutcome.RUNNING]
+    handling = [d["handling"] for d in ctl.report()["detections"]]
+    assert handling == ["responding", "responding", "busy"]
+
+
+def test_most_severe_detection_first_and_others_recorded_busy():
+    ctl, ex, _ = make()
+    ctl.tick(observe(5, cell=(3, 4), tilt=2.0), [door_detection(5), flip_detection(5)])
+    assert ctl.current_response.detection.cause is Cause.WHEELS_OFF_GROUND
+    assert [d["handling"] for d in ctl.detections] == ["busy", "responding"]
+    ctl.tick(observe(6, cell=(3, 4)), [door_detection(6)])
+    assert ctl.detections[-1]["handling"] == "busy"
+
+
+def test_a_cause_without_a_responder_raises_an_intervention_saying_so():
+    ctl, ex, _ = make()
+    cliff = Detection(Cause.SHEAR_CLIFF, (), {}, 0.0, tick=3, source=DetectionSource.INJECTED)
+    ctl.tick(observe(3), [cliff])
+    assert ctl.state is ResponderState.AWAITING_INTERVENTION
+    message = ctl.pending_intervention.message
+    assert "No responder for solution 'retreat_and_navigate_around'" in message
+    assert ctl.responses[0].outcome is ResponseOutcome.NO_RESPONDER
+
+
+def test_a_plan_that_cannot_be_made_raises_an_intervention():
+    ctl, ex, _ = make()
+    cable = Detection(Cause.CABLE, (), {}, 0.0, tick=3)
+    ctl.tick(observe(3), [cable])
+    assert ctl.responses[0].outcome is ResponseOutcome.UNPLANNED
+    assert "could not be planned (the cable detection reported no cells)" in (
+        ctl.pending_intervention.message
+    )
+
+
+def test_a_cause_without_an_fmea_row_is_only_recorded():
+    ctl, ex, bus = make()
+    ctl.fmea = type(FMEA)(tuple(r for r in FMEA if r.cause is not Cause.CABLE))
+    ctl.tick(observe(1), [Detection(Cause.CABLE, ((1, 1),), {}, 0.0, tick=1)])
+    assert ctl.state is ResponderState.IDLE and ex.calls == []
+    assert ctl.detections[0]["handling"] == "no_fmea_row"
+
+
+# ---------------------------------------------------------------------------------------------
+# Whole recoveries through the real executor, on the kinematic robot
+# ---------------------------------------------------------------------------------------------
+
+
+def run_headless(grid, anomalies, *, replan, flip_at=None, max_ticks=20000):
+    """The loop the runtime runs: observe, detect, respond, execute, step (20 Hz)."""
+    robot = KinematicRobot(grid)
+    bank = build_detectors(anomalies)
+    holder: dict[str, RecoveryController] = {}
+    plan_route, path_to = planners_avoiding(grid, lambda: holder["ctl"].keep_clear_cells())
+    ex = Executor(robot, grid, plan_route, path_to, trees=all_trees())
+
+    def person_helps(_intervention) -> None:
+        robot.tilt = 0.0
+
+    ctl = RecoveryController(
+        FMEA,
+        default_responders(),
+        ex,
+        grid,
+        replan=replan,
+        auto_ack_s=20.0,
+        on_acknowledged=person_helps,
+        detectors=bank,
+    )
+    holder["ctl"] = ctl
+    ex.start()
+    for tick in range(max_ticks):
+        if flip_at is not None and tick == flip_at:
+            robot.tilt = math.pi
+        planned = []
+        if not ex.in_error_state:
+            for ins in ex.remaining_instructions[:3]:
+                if ins.kind is not InstructionKind.MOVE:
+                    break
+                planned.append(ins.cell)
+        obs = Observation.read(robot, grid, tick=tick, planned_cells=planned)
+        before = ctl.current_response
+        ctl.tick(obs, bank.run(obs))
+        if before is not None and before.keep_clear and ctl.current_response is None:
+            # The runtime refreshes a cable's cells from the sim; here the cable moves as planned.
+            cells = {tuple(c) for c in before.details["expected_cable_cells"]}
+            bank.oracle(Cause.CABLE).set_anomalies(
+                [InjectedAnomaly(before.detection.anomaly_id, Cause.CABLE, cells)]
+            )
+        ex.tick()
+        robot.advance(0.05)
+        if ex.mode in (ExecutorMode.FINISHED, ExecutorMode.FAILED):
+            break
+    return ex, ctl, robot
+
+
+def test_doorway_run_crosses_straight_and_replanning_is_faster():
+    grid = GridMap.from_text(ROOMS)
+    door = [InjectedAnomaly("door", Cause.DOORWAY_BOUNDARY, {(5, 4), (5, 5)})]
+    results = {}
+    for replan in (True, False):
+        ex, ctl, robot = run_headless(grid, door, replan=replan)
+        assert ex.mode is ExecutorMode.FINISHED
+        assert ex.cleaned >= set(grid.reachable_cells())
+        recoveries = ctl.report()["recoveries"]
+        assert recoveries and all(r["outcome"] == "succeeded" for r in recoveries)
+        assert all(r["latency_ticks"] == 0 for r in recoveries)
+        # Both lanes of the two-cell door were crossed.
+        assert {r["details"]["lane"] for r in recoveries} == {4, 5}
+        results[replan] = robot.sim_time
+    assert results[True] < results[False]
+
+
+def test_cable_run_pushes_it_away_and_replanning_is_faster():
+    grid = GridMap.from_text(
+        "\n".join(["##########", "#D.......#"] + ["#........#"] * 6 + ["##########"])
+    )
+    cable = [InjectedAnomaly("cable", Cause.CABLE, {(4, c) for c in range(2, 7)})]
+    results = {}
+    for replan in (True, False):
+        ex, ctl, robot = run_headless(grid, cable, replan=replan)
+        assert ex.mode is ExecutorMode.FINISHED
+        assert ex.cleaned >= set(grid.reachable_cells())
+        (recovery,) = ctl.report()["recoveries"]
+        assert recovery["outcome"] == "succeeded"
+        results[replan] = robot.sim_time
+    assert results[True] < results[False]
+
+
+def test_flip_run_resumes_after_the_auto_ack():
+    grid = GridMap.from_text(ROOMS)
+    ex, ctl, robot = run_headless(grid, [], replan=True, flip_at=200)
+    assert ex.mode is ExecutorMode.FINISHED
+    assert ex.cleaned >= set(grid.reachable_cells())
+    (intervention,) = ctl.report()["interventions"]
+    assert intervention["acked_by"] == "auto"
+    assert intervention["acked_at"] - intervention["raised_at"] == pytest.approx(20.0)
+
+
+def test_acknowledging_a_cable_intervention_settles_the_cable():
+    grid = GridMap.from_text(ROOMS)
+    ex = FakeExecutor()
+    cable = InjectedAnomaly("c", Cause.CABLE, {(2, 2), (2, 3)})
+    door = InjectedAnomaly("d", Cause.DOORWAY_BOUNDARY, {(5, 4), (5, 5)})
+    bank = build_detectors([cable, door])
+    ctl = RecoveryController(FMEA, {}, ex, grid, detectors=bank)  # no responders at all
+    hit = Detection(Cause.CABLE, ((2, 2), (2, 3)), {}, 0.0, tick=1, anomaly_id="c")
+    ctl.tick(observe(1), [hit])
+    assert ctl.responses[0].outcome is ResponseOutcome.NO_RESPONDER
+    ctl.acknowledge()
+    assert bank.oracle(Cause.CABLE).anomalies == []  # the person took the cable away
+    ctl.tick(observe(2))
+    doorway = Detection(Cause.DOORWAY_BOUNDARY, door.cells, {}, 0.0, tick=3, anomaly_id="d")
+    ctl.tick(observe(3), [doorway])
+    ctl.acknowledge()
+    assert [a.anomaly_id for a in bank.oracle(Cause.DOORWAY_BOUNDARY).anomalies] == ["d"]
+
+
+def test_keep_clear_cells_follow_the_moved_cable():
+    grid = GridMap.from_text(
+        "\n".join(["##########", "#D.......#"] + ["#........#"] * 6 + ["##########"])
+    )
+    ex = FakeExecutor()
+    cable = InjectedAnomaly("c", Cause.CABLE, {(4, c) for c in range(2, 7)})
+    bank = build_detectors([cable])
+    ctl = RecoveryController(FMEA, default_responders(), ex, grid, detectors=bank)
+    hit = Detection(
+        Cause.CABLE, tuple(sorted(cable.cells)), {}, 0.0, tick=1, robot_cell=(2, 4), anomaly_id="c"
+    )
+    ctl.tick(observe(1, cell=(2, 4)), [hit])
+    assert ctl.keep_clear_cells() == frozenset()
+    ex.error_tree_status = Status.SUCCESS
+    ctl.tick(observe(2))
+    assert ctl.keep_clear_cells() == cable.cells  # the bank's cells (the runtime refreshes them)
+    moved = InjectedAnomaly("c", Cause.CABLE, {(6, c) for c in range(2, 7)})
+    bank.oracle(Cause.CABLE).set_anomalies([moved])
+    assert ctl.keep_clear_cells() == moved.cells
+    plan_route, path_to = planners_avoiding(grid, ctl.keep_clear_cells)
+    assert not set(path_to((5, 4), (7, 4))) & moved.cells
+    route = plan_route((5, 4), frozenset())
+    assert not {i.cell for i in route} & moved.cells
