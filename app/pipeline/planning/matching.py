@@ -337,6 +337,16 @@ def _matched_edges(dirs: list[int], width: int) -> list[tuple[int, int]]:
 # ---------------------------------------------------------------------------------------------
 
 
+def _find_root(parent: list[int] | dict[int, int], x: int) -> int:
+    """Union-find root of x in `parent` (a list or dict), compressing the path on the way."""
+    root = x
+    while parent[root] != root:
+        root = parent[root]
+    while parent[x] != root:
+        parent[x], x = root, parent[x]
+    return root
+
+
 class _Components:
     """Union-find over matching components, tracking which are cycles."""
 
@@ -356,13 +366,7 @@ class _Components:
         self.cycle = (not_two == 0).tolist()
 
     def find(self, x: int) -> int:
-        parent = self.parent
-        root = x
-        while parent[root] != root:
-            root = parent[root]
-        while parent[x] != root:
-            parent[x], x = root, parent[x]
-        return root
+        return _find_root(self.parent, x)
 
     def of_cell(self, cell: int) -> int:
         return self.find(self.label[cell])
@@ -520,12 +524,7 @@ def _merge_multigraph(
     parent = list(range(n))
 
     def find(x: int) -> int:
-        root = x
-        while parent[root] != root:
-            root = parent[root]
-        while parent[x] != root:
-            parent[x], x = root, parent[x]
-        return root
+        return _find_root(parent, x)
 
     def bits(i: int) -> int:
         return (
@@ -873,10 +872,7 @@ def _connecting_tree(
     parent = {int(x): int(x) for x in np.unique(labels[members])}
 
     def find(x: int) -> int:
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
+        return _find_root(parent, x)
 
     out: list[tuple[int, int]] = []
     groups = len(parent)
@@ -1049,9 +1045,7 @@ def _lower_turns(
         parent = {c: c for c in cells}
 
         def find(x: int) -> int:
-            while parent[x] != x:
-                x = parent[x]
-            return x
+            return _find_root(parent, x)
 
         groups = len(parent)
         frontier = list(cells)
@@ -1226,12 +1220,7 @@ def _join_walks(
     parent = list(range(n_walks))
 
     def find(w: int) -> int:
-        root = w
-        while parent[root] != root:
-            root = parent[root]
-        while parent[w] != root:
-            parent[w], w = root, parent[w]
-        return root
+        return _find_root(parent, w)
 
     heap: list[tuple[int, int, int, int, int, int]] = []
 
