@@ -11,6 +11,15 @@ pipeline (tree, then controller: reads RobotIO, sets the velocity), step the phy
 run the tick hooks (the detectors of [4]) and the observer, measure coverage from the sim's
 ground-truth pose, publish a snapshot. Coverage and `cleaned_cells` are what the robot's centre
 actually passed (`app.pipeline.executor.cell_centre_reached`), never the plan.
+
+With the scenario's `pipeline` on, the recovery pipeline of issue [4] runs every control tick,
+before the executor ticks: read an `Observation` (the robot's readings and the next planned
+cells), run the detector bank (injected detections first), let the `RecoveryController` act on
+what it found (FMEA row -> responder -> recovery tree in the executor's error state, or a manual
+intervention), then tick the executor. A detection therefore starts its response on its own tick
+(latency 0). The oracle detectors are told where the injected thresholds and cables are (a
+cable's cells are refreshed from its live vertices whenever it moves); responders only ever see
+a detection's cells. See docs/recovery.md.
 """
 
 from __future__ import annotations
@@ -22,10 +31,21 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 from enum import StrEnum
+from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from app.maps import Cell, GridMap, doorway_of, find_doorways, load_map
-from app.pipeline.events import AnomalyChanged, EventBus, RunFinished, StateChanged
+from app.pipeline.detectors import (
+    Cause,
+    DetectorBank,
+    InjectedAnomaly,
+    Observation,
+    build_detectors,
+    cells_along,
+)
+from app.pipeline.events import AnomalyChanged, Event, EventBus, RunFinished, StateChanged
 from app.pipeline.executor import (
     CONTROL_HZ,
     Executor,
@@ -34,14 +54,51 @@ from app.pipeline.executor import (
     path_finder,
     plan_route_with,
 )
+from app.pipeline.fmea import FmeaTable, load_fmea
 from app.pipeline.motion import FollowerConfig
 from app.pipeline.observer import AnomalyCells, FailureReason, Observer, Verdict
+from app.pipeline.recovery_trees import MOVE_CABLE, all_trees, known_tree_names
+from app.pipeline.responder import (
+    Intervention,
+    InterventionError,
+    RecoveryController,
+    ResponderState,
+    planners_avoiding,
+)
+from app.pipeline.responders import default_responders
+from app.pipeline.responders.cable import CableResponder, SweepPushParams
+from app.pipeline.trees import TREES
 from app.scenario import AnomalyEntry, Scenario, ScenarioError, check_against_map
 from app.sim.anomalies import AnomalySpec, Cable, DoorThreshold, Flip
 from app.sim.simulator import TIMESTEP, Simulator
 
 STEPS_PER_TICK = round(1.0 / CONTROL_HZ / TIMESTEP)
 """25 physics steps of 2 ms per 50 ms control tick."""
+
+FMEA_PATH = Path(__file__).resolve().parent.parent / "fmea.json"
+"""The FMEA table a run loads when it is not handed one."""
+
+RECOVERY_PROGRESS_M = 0.10
+"""While a recovery tree runs, moving this far counts as progress for the observer (the cable
+sweep strokes back and forth along one row without reaching new cell centres)."""
+
+SWEEP_PUSH = SweepPushParams(
+    push_m=0.20, step_m=0.30, push_speed=0.12, travel_speed=0.18, back_off_m=0.20
+)
+"""The cable sweep as tuned in MuJoCo (docs/recovery.md): deeper strokes and wider stations than
+the responder's defaults cut the passes, and so the sim time, by about four; travel stays
+below the brush's 0.2 m/s jam speed."""
+
+CABLE_MOVED_M = 0.01
+"""A cable whose vertices moved this far since the oracle was last told is re-reported."""
+
+
+class InterventionNotFound(InterventionError, LookupError):
+    """`ack` named an intervention the run never raised (the API answers 404)."""
+
+
+class InterventionAlreadyAcknowledged(InterventionError):
+    """`ack` named an intervention that was acknowledged before (the API answers 409)."""
 
 
 class RunState(StrEnum):
@@ -81,6 +138,12 @@ class RunSnapshot:
     anomalies: tuple[dict[str, Any], ...]
     failure_reason: FailureReason
     executor_mode: str
+    pending_interventions: tuple[dict[str, Any], ...] = ()
+    """Interventions raised and not yet acknowledged (`Intervention.to_dict()`)."""
+    interventions: tuple[dict[str, Any], ...] = ()
+    """Every intervention of the run so far."""
+    recoveries: tuple[dict[str, Any], ...] = ()
+    """Every response of the run so far (`ResponseRecord.to_dict()`)."""
 
 
 @dataclass
@@ -142,8 +205,10 @@ class Run:
         grid: GridMap | None = None,
         bus: EventBus | None = None,
         follower: FollowerConfig | None = None,
+        fmea: FmeaTable | None = None,
         wall_clock: Callable[[], float] = time.time,
     ) -> None:
+        """`fmea` replaces the table loaded from FMEA_PATH (the API's edited table)."""
         self.scenario = scenario
         self.grid = grid if grid is not None else load_map(scenario.map)
         check_against_map(scenario, self.grid)
@@ -151,15 +216,47 @@ class Run:
         self._wall_clock = wall_clock
         self.follower = follower or FollowerConfig()
         self.sim = Simulator(self.grid, seed=scenario.seed)
+        self.detector_bank: DetectorBank | None = None
+        self.recovery: RecoveryController | None = None
+        if scenario.pipeline:
+            self.detector_bank = build_detectors()
+            plan_route, path_to = planners_avoiding(
+                self.grid, self._keep_clear_cells, scenario.planner
+            )
+            trees = all_trees()
+        else:
+            plan_route = plan_route_with(self.grid, scenario.planner)
+            path_to = path_finder(self.grid)
+            trees = dict(TREES)
         self.executor = Executor(
             self.sim,
             self.grid,
-            plan_route_with(self.grid, scenario.planner),
-            path_finder(self.grid),
+            plan_route,
+            path_to,
+            trees=trees,
             follower=self.follower,
             bus=self.bus,
             wall_clock=wall_clock,
         )
+        if scenario.pipeline:
+            self.executor.skip_cleaned_on_resume = True
+            table = fmea
+            if table is None:
+                table = load_fmea(FMEA_PATH, known_trees=known_tree_names())
+            responders = default_responders()
+            responders[MOVE_CABLE] = CableResponder(SWEEP_PUSH)
+            self.recovery = RecoveryController(
+                table,
+                responders,
+                self.executor,
+                self.grid,
+                replan=scenario.replan,
+                auto_ack_s=scenario.auto_ack_s,
+                publish=self._publish_pipeline_event,
+                on_acknowledged=self._on_acknowledged,
+                detectors=self.detector_bank,
+                wall_clock=wall_clock,
+            )
         max_sim = scenario.max_sim_s or default_max_sim_s(self.grid, self.follower.desired_speed)
         self.observer = Observer(self.grid, max_sim_s=max_sim, anomaly_cells=self._anomaly_cells)
         self._doorways = find_doorways(self.grid)
@@ -170,8 +267,14 @@ class Run:
         self.cleaned: set[Cell] = set()
         """Cells whose centre region the robot's centre passed (ground truth)."""
         self.recoveries: list[dict[str, Any]] = []
+        """The pipeline's responses (`ResponseRecord.to_dict()`), replaced as a whole when they
+        change, so readers on other threads always see a consistent list."""
         self.interventions: list[dict[str, Any]] = []
+        """Interventions raised (`Intervention.to_dict()`), replaced as a whole."""
         self.detections: list[dict[str, Any]] = []
+        """Detections with how they were handled, replaced as a whole."""
+        self._records_dirty = False
+        self._cable_vertices: dict[int, np.ndarray] = {}
         self.tick_hooks: list[TickHook] = []
         """Called after each physics chunk, before the observer ([4]'s detectors/responder)."""
         self.ticks = 0
@@ -185,6 +288,9 @@ class Run:
             "remove_anomaly": self.remove_anomaly,
             "set_speed": self._set_speed,
         }
+        if self.recovery is not None:
+            self._handlers["inject_detection"] = self.inject_detection
+            self._handlers["ack"] = self.acknowledge
         self._speed: float | None = None
         self._thread: threading.Thread | None = None
         self._stop_thread = threading.Event()
@@ -307,6 +413,8 @@ class Run:
             self._wall_elapsed += time.perf_counter() - t_wall
             self._publish_snapshot()
             return
+        if self.recovery is not None:
+            self._pipeline_tick()
         self.executor.tick()
         self.sim.step(STEPS_PER_TICK)
         self.ticks += 1
@@ -317,8 +425,12 @@ class Run:
         if cell is not None and self.grid.is_reachable(cell):
             self.cleaned.add(cell)
         watch_tilt = not self.executor.in_error_state
+        recovering = self.executor.mode is ExecutorMode.ERROR_TREE
         verdict = self.observer.update(
-            self.sim, goal_active=self.executor.goal_active, watch_tilt=watch_tilt
+            self.sim,
+            goal_active=self.executor.goal_active,
+            watch_tilt=watch_tilt,
+            moved_counts_m=RECOVERY_PROGRESS_M if recovering else None,
         )
         if verdict is not None:
             self._fail(verdict)
@@ -330,6 +442,152 @@ class Run:
     def _begin(self) -> None:
         self.executor.start()
         self._set_state(RunState.CLEANING)
+
+    # -- the recovery pipeline (scenario "pipeline": true) ----------------------------------
+
+    def _pipeline_tick(self) -> None:
+        """Observe, detect, respond (before the executor ticks, so latency is 0 ticks)."""
+        ctl, bank = self.recovery, self.detector_bank
+        assert ctl is not None and bank is not None
+        self._refresh_moved_cables()
+        obs = Observation.read(
+            self.sim, self.grid, tick=self.ticks, planned_cells=self.executor.planned_cells()
+        )
+        before = ctl.current_response
+        ctl.tick(obs, bank.run(obs))
+        started = ctl.current_response
+        if (
+            started is not None
+            and started is not before
+            and started.tree == MOVE_CABLE
+            and ctl.state is ResponderState.RECOVERING
+        ):
+            # What a real robot does first on a cable: reverse the brush roll so a cable caught
+            # in it comes free. The sim's release is that; it is called unconditionally, the
+            # pipeline never asks whether the brush was jammed.
+            self.sim.release_entanglement()
+        if self._records_dirty:
+            self._refresh_records()
+
+    def _publish_pipeline_event(self, event: Event) -> None:
+        self._records_dirty = True
+        self.bus.publish(event)
+
+    def _refresh_records(self) -> None:
+        ctl = self.recovery
+        if ctl is None:
+            return
+        report = ctl.report()
+        # New lists, assigned in one go: other threads read these attributes.
+        self.recoveries = report["recoveries"]
+        self.interventions = report["interventions"]
+        self.detections = report["detections"]
+        self._records_dirty = False
+
+    def _keep_clear_cells(self) -> frozenset[Cell]:
+        return self.recovery.keep_clear_cells() if self.recovery is not None else frozenset()
+
+    def _injected_anomalies(self) -> list[InjectedAnomaly]:
+        """What the oracle detectors are told ("detection": "oracle" only): each threshold's
+        doorway cells, each cable's cells from its live vertices."""
+        if self.scenario.detection != "oracle":
+            return []
+        out = []
+        for active in self.sim.anomalies():
+            spec = active.spec
+            if isinstance(spec, DoorThreshold):
+                door = doorway_of(self.grid, tuple(spec.cell), self._doorways)
+                cells = door.cells if door is not None else (tuple(spec.cell),)
+                out.append(InjectedAnomaly(f"doorway:{active.id}", Cause.DOORWAY_BOUNDARY, cells))
+            elif isinstance(spec, Cable):
+                if active.vertices is not None:
+                    self._cable_vertices[active.id] = active.vertices
+                    cable_cells = cells_along(self.grid, active.vertices)
+                else:
+                    cable_cells = frozenset(spec.cells)
+                out.append(InjectedAnomaly(f"cable:{active.id}", Cause.CABLE, cable_cells))
+        return out
+
+    def _tell_oracles(self) -> None:
+        bank = self.detector_bank
+        if bank is None:
+            return
+        anomalies = self._injected_anomalies()
+        for cause in (Cause.DOORWAY_BOUNDARY, Cause.CABLE):
+            oracle = bank.oracle(cause)
+            if oracle is not None:
+                oracle.set_anomalies(anomalies)
+
+    def _refresh_moved_cables(self) -> None:
+        if not self._cable_vertices or self.scenario.detection != "oracle":
+            return
+        for active in self.sim.anomalies():
+            old = self._cable_vertices.get(active.id)
+            if old is None or active.vertices is None or old.shape != active.vertices.shape:
+                continue
+            if float(np.max(np.abs(active.vertices[:, :2] - old[:, :2]))) >= CABLE_MOVED_M:
+                self._tell_oracles()
+                return
+
+    def inject_detection(self, cause: str, cells: Any = None) -> dict[str, Any]:
+        """Command: the fake-detection publisher. The detection enters the detector bank's
+        output on the next pipeline tick, exactly where a detector's would.
+
+        Raises ValueError for an unknown cause.
+        """
+        bank = self.detector_bank
+        if bank is None:
+            raise KeyError("this run has no recovery pipeline (scenario pipeline is off)")
+        parsed = [(int(r), int(c)) for r, c in (cells or ())]
+        bank.inject(cause, parsed, evidence={"injected": True})
+        return {"cause": str(cause), "cells": [list(c) for c in parsed]}
+
+    def acknowledge(self, intervention_id: int | str | None = None) -> dict[str, Any]:
+        """Command: a person acknowledges intervention `intervention_id` (None: the pending one).
+
+        Returns the intervention's record. Raises InterventionNotFound for an id the run never
+        raised and InterventionAlreadyAcknowledged for one acknowledged before (both are
+        InterventionError, a ValueError).
+        """
+        ctl = self.recovery
+        if ctl is None:
+            raise InterventionNotFound("this run has no recovery pipeline: nothing to acknowledge")
+        if intervention_id is not None:
+            try:
+                wanted = int(intervention_id)
+            except (TypeError, ValueError):
+                raise InterventionNotFound(f"no intervention {intervention_id!r}") from None
+            known = {i.id: i for i in ctl.interventions}
+            if wanted not in known:
+                raise InterventionNotFound(f"no intervention {wanted} in this run")
+            if known[wanted].acknowledged:
+                raise InterventionAlreadyAcknowledged(
+                    f"intervention {wanted} is already acknowledged"
+                )
+            intervention_id = wanted
+        intervention = ctl.acknowledge(intervention_id)
+        self._refresh_records()
+        return intervention.to_dict()
+
+    def _on_acknowledged(self, intervention: Intervention) -> None:
+        """Make the person's help real: they set the robot down upright where it stands (this
+        ends a flip and pulls a cable out of the brush); for a cable they also take the cable
+        away, so the run does not meet it again."""
+        self.sim.right_robot()
+        self.observer.reset_progress()
+        for item in self._scheduled:
+            if item.entry.type == "flip" and item.sim_id is not None and item.sim_id >= 0:
+                item.sim_id = -1  # right_robot ended the flip
+        ctl = self.recovery
+        record = None
+        if ctl is not None:
+            record = next((r for r in ctl.responses if r.id == intervention.response_id), None)
+        if record is not None and record.detection.cause is Cause.CABLE:
+            anomaly_id = record.detection.anomaly_id or ""
+            kind, _, sim_id = anomaly_id.partition(":")
+            if kind == "cable" and sim_id.isdigit():
+                self.remove_anomaly(int(sim_id))
+        self._refresh_anomalies()
 
     def _add_due_anomalies(self) -> None:
         now = self.sim.sim_time
@@ -354,6 +612,7 @@ class Run:
             spec = Flip(direction=entry.direction)
         sim_id = self.sim.add_anomaly(spec)
         self._refresh_anomalies()
+        self._tell_oracles()
         self._publish_event(
             AnomalyChanged, anomaly=entry.type, action="added", cells=tuple(entry.cells)
         )
@@ -369,6 +628,8 @@ class Run:
     def remove_anomaly(self, sim_id: int) -> None:
         """Command: take an anomaly out of the world."""
         self.sim.remove_anomaly(sim_id)
+        self._cable_vertices.pop(sim_id, None)
+        self._tell_oracles()
         for item in self._scheduled:
             if item.sim_id == sim_id:
                 self._publish_event(
@@ -425,6 +686,9 @@ class Run:
             )
         elif mode is ExecutorMode.COVERAGE:
             self._set_state(RunState.RETURNING if self.executor.returning else RunState.CLEANING)
+        elif self.executor.in_error_state and self.recovery is not None:
+            # A recovery is a detail of the state the run was in (cleaning or returning).
+            self._set_state(self.state, self.recovery.detail)
 
     def _set_state(self, state: RunState, detail: str = "") -> None:
         if state is self.state and detail == self.detail:
@@ -445,6 +709,7 @@ class Run:
         self._finish()
 
     def _finish(self) -> None:
+        self._refresh_records()
         if self.state is RunState.DOCKED:
             self.executor.stop()
             self.sim.stop()
@@ -531,6 +796,9 @@ class Run:
             anomalies=self._anomaly_summaries,
             failure_reason=self.failure_reason,
             executor_mode=executor.mode.value,
+            pending_interventions=tuple(i for i in self.interventions if i["acked_at"] is None),
+            interventions=tuple(self.interventions),
+            recoveries=tuple(self.recoveries),
         )
 
     def _publish_snapshot(self) -> None:

@@ -109,7 +109,15 @@ def test_run_cli_json_and_bad_scenario(map_path, tmp_path, capsys):
     parser = argparse.ArgumentParser()
     run_cli.register(parser.add_subparsers())
     args = parser.parse_args(
-        ["run", "--map", map_path, "--anomaly", '{"type": "flip", "at_s": 5}', "--json"]
+        [
+            "run",
+            "--map",
+            map_path,
+            "--anomaly",
+            '{"type": "flip", "at_s": 5}',
+            "--no-pipeline",
+            "--json",
+        ]
     )
     assert args.func(args) == 1
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

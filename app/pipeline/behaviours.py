@@ -237,6 +237,11 @@ class GoTo(_GoalBehaviour):
             self.bb.register_key(keys.GOAL, access=Access.READ)
             self.bb.register_key(keys.CURSOR, access=Access.WRITE)
 
+    @property
+    def goal(self) -> Goal | None:
+        """The goal being executed (None before `initialise`)."""
+        return self._goal
+
     def initialise(self) -> None:
         ctx = self.ctx
         if self.target is not None:

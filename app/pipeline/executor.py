@@ -34,7 +34,7 @@ from py_trees.common import Status
 
 from app.maps import GridMap
 from app.pipeline import blackboard as keys
-from app.pipeline.behaviours import BehaviourContext
+from app.pipeline.behaviours import BehaviourContext, GoTo
 from app.pipeline.events import (
     ErrorStateEnded,
     ErrorStateEntered,
@@ -129,6 +129,11 @@ class Executor:
         """Status of the last tree started with `run_tree` (INVALID before any)."""
         self.plans = 0
         """How many coverage plans plan_route has made."""
+        self.skip_cleaned_on_resume = False
+        """end_error_state(replan=False) drops the leading remaining instructions whose cells are
+        cleaned already (the recovery did them). The run with the recovery pipeline sets it:
+        without it a doorway recovery that crossed the door is followed by a GO_TO back across
+        the door to the old route, which meets the threshold again, for ever."""
         self.ticks = 0
         self._coverage_ns = keys.tree_namespace(self.id, coverage_tree)
         self._coverage_bb = keys.writer(self._coverage_ns, name=f"executor_{self.id}")
@@ -214,6 +219,39 @@ class Executor:
         if tip is not None and tip.name == "return_to_dock":
             return True
         return bool(self.instructions) and self.grid.reachable_count <= len(self.cleaned)
+
+    def planned_cells(self, count: int = 3) -> list[Cell]:
+        """The next cells the coverage tree will drive to, nearest first, at most `count`.
+
+        The cells of the goal being followed that the robot has not passed yet (MOVE cells,
+        a GO_TO path or the return-to-dock path), then the MOVE cells of the instructions after
+        it; the robot's own cell is left out. Empty outside coverage (error state, paused): a
+        recovery's own motion is not watched by the detectors that look ahead.
+        """
+        if self.mode is not ExecutorMode.COVERAGE:
+            return []
+        here = self.context.current_cell()
+        cells: list[Cell] = []
+        tip = self._coverage_root.tip()
+        goal = tip.goal if isinstance(tip, GoTo) and tip.status is Status.RUNNING else None
+        following = goal is not None and goal.is_path and self.motion.active
+        after = self.cursor
+        if following and goal is not None:
+            passed = self.motion.progress.waypoints_passed
+            cells.extend(goal.waypoints[passed:])
+            if tip is not None and tip.name == "return_to_dock":
+                after = len(self.instructions)
+            else:
+                after = goal.first + goal.count
+        for ins in self.instructions[after:]:
+            if len(cells) >= count + 1 or ins.kind is not InstructionKind.MOVE:
+                break
+            if ins.cell is not None:
+                cells.append(ins.cell)
+        ahead = [(int(r), int(c)) for r, c in cells]
+        while ahead and ahead[0] == here:
+            ahead.pop(0)
+        return ahead[:count]
 
     def node_statuses(self) -> list[tuple[str, str]]:
         """(name, status) of every node of the active tree, depth first (for snapshots)."""
@@ -360,18 +398,30 @@ class Executor:
         if replan:
             self._coverage_bb.set(keys.PLANNED, False)
         else:
-            self._resume_route()
+            self._resume_route(skip_cleaned=self.skip_cleaned_on_resume)
         self.mode = ExecutorMode.COVERAGE
         self.error_reason = ""
         count = 0 if replan else len(self.remaining_instructions)
         self._publish(ErrorStateEnded, replan=replan, instructions=count)
 
-    def _resume_route(self) -> None:
-        """Reload the remaining instructions, prefixed by a GO_TO if the robot left the route."""
+    def _resume_route(self, *, skip_cleaned: bool = False) -> None:
+        """Reload the remaining instructions, prefixed by a GO_TO if the robot left the route.
+
+        `skip_cleaned` (after a recovery) first drops the leading instructions whose cells are
+        cleaned already: the recovery did that part of the route (crossed the doorway, swept
+        the cable's cells), and driving back to redo it would only meet the anomaly again.
+        """
         remaining = self.remaining_instructions
         if not self.instructions:
             self._coverage_bb.set(keys.PLANNED, False)
             return
+        if skip_cleaned:
+            while (
+                remaining
+                and remaining[0].kind in (InstructionKind.MOVE, InstructionKind.GO_TO)
+                and remaining[0].cell in self.cleaned
+            ):
+                remaining = remaining[1:]
         here = self.context.current_cell()
         if remaining:
             nxt = remaining[0]

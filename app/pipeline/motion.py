@@ -103,6 +103,8 @@ class FollowerConfig:
     """A path turn sharper than this (rad, ~115 deg) is a cusp: drive to it, then turn."""
     heading_tolerance: float = 0.04
     """A turn-in-place goal is done within this heading error (rad)."""
+    drive_stall_s: float = 3.0
+    """A DRIVE goal that gains less than 5 mm in this long has stalled (a wall) and ends."""
     heading_gain: float = 3.0
     """Proportional gain (1/s) for turn and heading-hold goals."""
     control_dt: float = 0.05
@@ -325,6 +327,8 @@ class MotionController:
         self._rotating = False
         # DRIVE / TURN / VELOCITY parameters.
         self._origin: Point = (0.0, 0.0)
+        self._drive_best = 0.0
+        self._drive_best_at = 0.0
         self._heading = 0.0
         self._distance = 0.0
         self._speed = 0.0
@@ -368,6 +372,7 @@ class MotionController:
         self._distance = distance_m
         self._speed = abs(speed) if speed else self.config.desired_speed
         self._remaining = abs(distance_m)
+        self._drive_best, self._drive_best_at = 0.0, self.robot.sim_time
         return self._start(GoalKind.DRIVE)
 
     def turn_to(self, heading: float) -> int:
@@ -552,6 +557,15 @@ class MotionController:
         remaining = abs(self._distance) - sign * travelled
         self._remaining = max(0.0, remaining)
         if remaining <= 0.005:
+            self.status = GoalStatus.SUCCEEDED
+            return 0.0, 0.0
+        now = self.robot.sim_time
+        if travelled * sign > self._drive_best + 0.005:
+            self._drive_best, self._drive_best_at = travelled * sign, now
+        elif now - self._drive_best_at >= cfg.drive_stall_s:
+            # Stall and stop, as robot vacuums do on wheel current: a drive that meets a wall
+            # has gone as far as it can (dead-reckoned steps along a wall drift into it by a
+            # few cm). Not the bumper: pushing a cable presses the bumper too.
             self.status = GoalStatus.SUCCEEDED
             return 0.0, 0.0
         v = min(self._speed, math.sqrt(2.0 * cfg.max_linear_accel * remaining) + 0.02)

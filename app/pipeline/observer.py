@@ -88,6 +88,7 @@ class Observer:
         self._stalled_s = 0.0
         self._tipped_since: float | None = None
         self._last_time: float | None = None
+        self._anchor: tuple[float, float] | None = None
 
     @property
     def stalled_s(self) -> float:
@@ -98,10 +99,20 @@ class Observer:
         """Restart the no-progress clock (e.g. after a person helped the robot)."""
         self._stalled_s = 0.0
         self._tipped_since = None
+        self._anchor = None
 
     def update(
-        self, robot: RobotIO, *, goal_active: bool, watch_tilt: bool = True
+        self,
+        robot: RobotIO,
+        *,
+        goal_active: bool,
+        watch_tilt: bool = True,
+        moved_counts_m: float | None = None,
     ) -> Verdict | None:
+        """One tick. `moved_counts_m` also counts moving that far from where progress was last
+        seen as progress: a recovery's slow strokes back and forth along one row of cells (the
+        cable sweep) move the robot without reaching new cell centres, and a jammed robot
+        (0.000 m of motion) still fails."""
         now = robot.sim_time
         dt = 0.0 if self._last_time is None else max(0.0, now - self._last_time)
         self._last_time = now
@@ -132,8 +143,16 @@ class Observer:
             else:
                 self._tipped_since = None
 
-        if self._reached_new_cell(pose.x, pose.y):
+        moved = False
+        if moved_counts_m is not None:
+            if self._anchor is None:
+                self._anchor = (pose.x, pose.y)
+            moved = math.hypot(pose.x - self._anchor[0], pose.y - self._anchor[1]) >= moved_counts_m
+        else:
+            self._anchor = None
+        if self._reached_new_cell(pose.x, pose.y) or moved:
             self._stalled_s = 0.0
+            self._anchor = (pose.x, pose.y) if moved_counts_m is not None else None
         elif goal_active:
             self._stalled_s += dt
             if self._stalled_s >= self.no_progress_s:

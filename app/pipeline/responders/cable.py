@@ -73,6 +73,9 @@ class SweepPushParams:
     """The rim stops this far short of a wall (the cable lies against it)."""
     cleaned_margin_m: float = 0.05
     """The rim pushes the cable this far into the first cleaned cell."""
+    back_off_m: float = 0.0
+    """A last reverse after the sweep, so coverage does not start at cruise speed with the
+    cable at the bevel's foot (the brush would jam on it)."""
 
 
 @dataclass(frozen=True)
@@ -379,6 +382,8 @@ class CableResponder:
             raise ResponseError(f"no route from {start} to either end of {list(plan.line)}")
         _, line, to_start = min(routes, key=lambda r: r[0])
         sweep = sweep_push_instructions(grid, line, plan.push, plan.distance_m, params)
+        if params.back_off_m > 0:
+            sweep.append(Instruction.drive(-params.back_off_m, params.travel_speed))
         instructions = move_steps(to_start) + sweep
         points, _ = trace(grid, grid.cell_to_world(start), instructions)
         end_cell = grid.world_to_cell(*points[-1])

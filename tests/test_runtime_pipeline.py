@@ -1,0 +1,159 @@
+"""The recovery pipeline inside MuJoCo runs: flip, doorway threshold and cable recoveries on a
+small text map, the run JSON's records, the ack and inject_detection commands, determinism.
+
+Whole bundled-map runs live in bench/recovery.py; these use an 8x12-cell map so the suite stays
+fast (about 20 s).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.runtime import InterventionAlreadyAcknowledged, InterventionNotFound, Run, RunState
+from app.scenario import Scenario
+
+TWO_ROOMS = """
+############
+#....#.....#
+#....#.....#
+#..........#
+#..........#
+#....#.....#
+#.D..#.....#
+############
+"""
+
+CABLE = {"type": "cable", "cells": [[5, 7], [5, 8], [5, 9], [5, 10]]}
+"""On the route in the right room, one cell off the bottom wall: pushed down against it."""
+
+
+@pytest.fixture(scope="module")
+def map_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("maps") / "two_rooms.txt"
+    path.write_text(TWO_ROOMS)
+    return str(path)
+
+
+def make_run(map_path, anomalies, **kwargs) -> Run:
+    return Run(
+        Scenario.from_dict(
+            {"map": map_path, "pipeline": True, "anomalies": list(anomalies), **kwargs}
+        )
+    )
+
+
+def run_watching(run: Run) -> tuple[dict, set[str]]:
+    """Run to the end; return the result JSON and every snapshot detail seen."""
+    details: set[str] = set()
+    while not run.finished:
+        run.tick()
+        details.add(run.snapshot.detail)
+    return run.result().to_dict(), details
+
+
+def assert_recovered(result: dict) -> None:
+    assert result["success"] and result["state"] == "docked"
+    assert result["coverage"] == 1.0
+    assert result["recoveries"], "no recovery ran"
+    assert all(r["outcome"] == "succeeded" for r in result["recoveries"])
+    assert all(r["latency_ticks"] <= 1 for r in result["recoveries"])
+
+
+@pytest.fixture(scope="module")
+def flip_run(map_path):
+    run = make_run(map_path, [{"type": "flip", "at_s": 15}], auto_ack_s=20)
+    result, details = run_watching(run)
+    return run, result, details
+
+
+def test_flip_is_acknowledged_automatically_and_coverage_resumes(flip_run):
+    run, result, details = flip_run
+    assert_recovered(result)
+    (intervention,) = result["interventions"]
+    assert intervention["message"] == "Place robot upright"
+    assert intervention["acked_by"] == "auto"
+    assert intervention["acked_at"] - intervention["raised_at"] == pytest.approx(20.0)
+    assert intervention["resumed_at"] >= intervention["acked_at"]
+    (detection,) = result["detections"]
+    assert detection["cause"] == "wheels_off_ground" and detection["handling"] == "responding"
+    assert 15.0 < detection["sim_time"] < 15.5
+    assert "awaiting_intervention" in details
+    kinds = [e.kind for e in run.bus.history()]
+    for kind in ("detection", "fmea_match", "intervention_raised", "intervention_acked"):
+        assert kind in kinds
+    assert run.sim.tilt() < 0.1
+
+
+def test_same_scenario_and_seed_give_the_same_json(map_path, flip_run):
+    _, first, _ = flip_run
+    second = make_run(map_path, [{"type": "flip", "at_s": 15}], auto_ack_s=20).run_to_end()
+    a, b = dict(first), second.to_dict()
+    a.pop("wall_time_s")
+    b.pop("wall_time_s")
+    assert a == b
+
+
+def test_threshold_met_shallowly_is_crossed_perpendicularly(map_path):
+    # Without the pipeline this threshold strands the robot (tests/test_runtime.py).
+    run = make_run(map_path, [{"type": "doorway", "cell": [3, 5]}])
+    result, details = run_watching(run)
+    assert_recovered(result)
+    trees = {r["tree"] for r in result["recoveries"]}
+    assert trees == {"perpendicular_alignment_to_doorway"}
+    assert {r["details"]["lane"] for r in result["recoveries"]} == {3, 4}
+    assert "recovering" in details
+    kinds = [e.kind for e in run.bus.history()]
+    assert kinds.count("recovery_started") == kinds.count("recovery_finished") == 2
+
+
+def test_cable_on_the_route_is_really_pushed_away(map_path):
+    run = make_run(map_path, [CABLE])
+    run.tick()
+    (cable,) = [a for a in run.sim.anomalies() if a.vertices is not None]
+    before = cable.vertices.copy()
+    result, _ = run_watching(run)
+    assert_recovered(result)
+    (recovery,) = result["recoveries"]
+    assert recovery["tree"] == "move_cable" and recovery["details"]["push"] == "down"
+    (after,) = [a.vertices for a in run.sim.anomalies() if a.vertices is not None]
+    moved = np.linalg.norm(after[:, :2] - before[:, :2], axis=1)
+    # Pushed down (world -y) towards the wall, by the sim's contact forces.
+    assert float(np.median(moved)) > 0.15
+    assert float(np.mean(after[:, 1])) < float(np.mean(before[:, 1])) - 0.15
+    assert not run.sim.jammed
+
+
+def test_ack_and_inject_detection_commands(map_path):
+    run = make_run(map_path, [], auto_ack_s=None)
+    for _ in range(40):
+        run.tick()
+    injected = run.submit("inject_detection", "shear_cliff", [[3, 3]])
+    run.tick()
+    assert injected.result(timeout=1) == {"cause": "shear_cliff", "cells": [[3, 3]]}
+    assert run.snapshot.detail == "awaiting_intervention"
+    (pending,) = run.snapshot.pending_interventions
+    assert "No responder for solution 'retreat_and_navigate_around'" in pending["message"]
+    assert run.recoveries[0]["outcome"] == "no_responder"
+    assert run.detections[0]["source"] == "injected"
+    unknown = run.submit("ack", pending["id"] + 7)
+    run.tick()
+    assert isinstance(unknown.exception(timeout=1), InterventionNotFound)
+    acked = run.submit("ack", pending["id"])
+    run.tick()
+    assert acked.result(timeout=1)["acked_by"] == "person"
+    again = run.submit("ack", pending["id"])
+    run.tick()
+    assert isinstance(again.exception(timeout=1), InterventionAlreadyAcknowledged)
+    run.tick()
+    assert run.snapshot.pending_interventions == ()
+    assert run.snapshot.detail == "" and run.state is RunState.CLEANING
+    bad = run.submit("inject_detection", "no_such_cause", None)
+    run.tick()
+    assert isinstance(bad.exception(timeout=1), ValueError)
+
+
+def test_pipeline_off_has_no_pipeline_commands(map_path):
+    run = Run(Scenario.from_dict({"map": map_path, "pipeline": False}))
+    assert isinstance(run.submit("ack", 1).exception(timeout=1), KeyError)
+    assert run.recovery is None
