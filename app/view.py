@@ -209,11 +209,14 @@ class SceneView:
             grid.cell_to_world((0, grid.cols - 1)),
         )
         cx, cy, span = (x0 + x1) / 2, (y0 + y1) / 2, max(x1 - x0, y1 - y0, 1.0)
+        # Far enough that the whole map fits a view narrower than it is wide (the dashboard's
+        # iframe at 1280 px, beside viser's own fixed panel).
+        eye = (cx, cy - 0.55 * span, 0.95 * span)
         self._server.initial_camera.look_at = (cx, cy, 0.0)
-        self._server.initial_camera.position = (cx, cy - 0.55 * span, 0.95 * span)
+        self._server.initial_camera.position = eye
         for client in self._server.get_clients().values():
             client.camera.look_at = (cx, cy, 0.0)
-            client.camera.position = (cx, cy - 0.55 * span, 0.95 * span)
+            client.camera.position = eye
         robot = scene.add_frame("/robot", show_axes=False)
         self._robot = robot
         scene.add_cylinder(
@@ -293,7 +296,10 @@ class SceneView:
     # -- GUI panel ---------------------------------------------------------------------------
     def _build_gui(self) -> None:
         gui = self._server.gui
-        gui.configure_theme(show_logo=False, show_share_button=False, control_width="medium")
+        gui.configure_theme(show_logo=False, show_share_button=False, control_width="small")
+        # Docked beside the scene, never over the robot (floating, it covered the far rooms of
+        # the map at 1280 px).
+        gui.main_panel.dock_right()
         self._status_html = gui.add_html(_status_html(None))
         self._progress = gui.add_progress_bar(0.0, color="blue")
         self._tree_html = gui.add_html(_tree_html("", ()))

@@ -155,7 +155,7 @@ function render(snap) {
   const why = snap && snap.detail && !DETAIL_STATES.includes(snap.detail) ? snap.detail : "";
   $("top-detail").textContent = why;
   pill.title = why;
-  if (snap && snap.map !== ui.mapName && ui.maps.has(snap.map)) ui.mapName = snap.map;
+  if (snap && snap.map_name !== ui.mapName && ui.maps.has(snap.map_name)) ui.mapName = snap.map_name;
   $("top-map").textContent = words(ui.mapName || "–");
   $("top-time").textContent = clock(snap ? snap.sim_time : 0);
   $("top-rtf").textContent = snap
@@ -334,7 +334,7 @@ function drawMap() {
       else if (line[c] === "x") cell(r, c, COLOURS.unreachable);
     }
   });
-  const snap = ui.snap && ui.snap.map === map.name ? ui.snap : null;
+  const snap = ui.snap && ui.snap.map_name === map.name ? ui.snap : null;
   if (snap) for (const [r, c] of snap.cleaned) cell(r, c, COLOURS.clean);
   if (ui.tool === "doorway") {
     for (const [r, c] of map.doorway_cells) cell(r, c, COLOURS.door);
@@ -476,7 +476,7 @@ function wire() {
     const req = runRequest();
     const run = await act(() => api("POST", "/api/runs", req), (r) => `run ${r.id} started`);
     if (run) {
-      ui.mapName = run.map;
+      ui.mapName = run.map_name;
       $("log").replaceChildren();
     }
   });

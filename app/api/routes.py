@@ -40,7 +40,7 @@ def health(request: Request, service: ServiceDep, settings: SettingsDep) -> s.He
     run_id, state = service.current_state()
     return s.Health(
         version=_version(),
-        map=service.default_map,
+        map=service.default_map_name,
         viser_port=view.port if view is not None else None,
         run_id=run_id,
         state=state,

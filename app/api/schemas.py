@@ -13,6 +13,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.config import MAX_SPEED, MIN_SPEED
+from app.runtime import RunState
 
 CellModel = tuple[int, int]
 """A grid cell as [row, col]."""
@@ -20,23 +21,14 @@ CellModel = tuple[int, int]
 SpeedValue = Annotated[float, Field(ge=MIN_SPEED, le=MAX_SPEED)] | Literal["max"]
 
 
-class RunState(StrEnum):
-    """What a run is doing, in the vacuum convention users know (Home Assistant)."""
+STOPPED = "stopped"
+"""The one state the API adds to `app.runtime.RunState`: a person ended the run (stop, or a new
+run started over it). The run itself records that as error with detail "stopped by command";
+the API tells it apart so a run list shows who ended what."""
 
-    IDLE = "idle"
-    """Created, robot on the dock, not started."""
-    CLEANING = "cleaning"
-    """Following its coverage route (recovering is a detail of this state)."""
-    PAUSED = "paused"
-    """Held by a user: the sim clock stands still."""
-    RETURNING = "returning"
-    """Coverage done (or given up), driving back to the dock."""
-    DOCKED = "docked"
-    """Back on the dock at the end of a run."""
-    ERROR = "error"
-    """Stopped by a fault it cannot leave alone (awaiting_intervention is its usual detail)."""
-    STOPPED = "stopped"
-    """Ended by a user (stop, or a new run started over it)."""
+ApiRunState = RunState | Literal["stopped"]
+"""A run's state as the API reports it: the run's own states (idle, cleaning, paused,
+returning, docked, error; recovering and awaiting_intervention are details), or "stopped"."""
 
 
 class ErrorBody(BaseModel):
@@ -50,6 +42,7 @@ class Health(BaseModel):
     status: Literal["ok"] = "ok"
     version: str
     map: str
+    """The default map's name, as /api/maps lists it."""
     viser_port: int | None
     """The port viser really listens on (it moves to the next one when the asked one is busy)."""
     run_id: str | None
@@ -65,6 +58,9 @@ class MapInfo(BaseModel):
     """A map as the dashboard draws it."""
 
     name: str
+    """What runs name it by (RunRequest.map, RunSnapshot.map_name)."""
+    source: str
+    """What the server loaded it from: a bundled map's name or a file path."""
     rows: int
     cols: int
     reachable_cells: int
@@ -84,7 +80,7 @@ class RunRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     map: str | None = None
-    """Bundled map name or path; the server's default map when omitted."""
+    """A name from /api/maps, a bundled map name or a path; the default map when omitted."""
     seed: int = 0
     pipeline: bool = True
     """Run the detection + recovery pipeline; off gives the baseline that only cleans."""
@@ -161,7 +157,10 @@ class RunSnapshot(BaseModel):
 
     id: str
     map: str
-    state: RunState
+    """The scenario's map as given (a bundled name or a path)."""
+    map_name: str
+    """The map's name as /api/maps lists it."""
+    state: ApiRunState
     detail: str | None
     """recovering / awaiting_intervention, else None."""
     sim_time: float
@@ -192,12 +191,15 @@ class RunSummary(BaseModel):
 
     id: str
     map: str
+    """The scenario's map as given (a bundled name or a path)."""
+    map_name: str
+    """The map's name as /api/maps lists it."""
     seed: int
     pipeline: bool
     replan: bool
     planner: str
     speed: float | Literal["max"]
-    state: RunState
+    state: ApiRunState
     detail: str | None
     started_at: float
     """Unix time."""

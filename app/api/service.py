@@ -32,7 +32,7 @@ from app.api import schemas as s
 from app.api.errors import InvalidInput, NotFound, WrongState
 from app.config import Settings, Speed
 from app.maps import Cell, Doorway, GridMap, MapError, bundled_map_names, find_doorways, load_map
-from app.pipeline.events import Event
+from app.pipeline.events import Event, EventBus
 from app.runtime import Run, RunState
 from app.scenario import AnomalyEntry, Scenario, ScenarioError
 from app.view import SceneFrame, TreeLine
@@ -68,6 +68,10 @@ class _Extras:
     recoveries: tuple[dict[str, Any], ...] = ()
     interventions: tuple[dict[str, Any], ...] = ()
     real_time_factor: float = 0.0
+    active_anomaly_ids: frozenset[int] = frozenset()
+    """Sim ids of the anomalies in the world when this copy was taken."""
+    taken_at: float = -math.inf
+    """perf_counter() when this copy was taken (the tap does not run while a run is paused)."""
 
 
 class _Tap:
@@ -112,7 +116,9 @@ class _Tap:
             cleaned = frozenset(run.cleaned)
         thresholds: list[tuple[tuple[float, float], tuple[float, float]]] = []
         cables: list[np.ndarray] = []
+        active_ids: set[int] = set()
         for active in run.sim.anomalies():
+            active_ids.add(int(active.id))
             if active.strip is not None:
                 thresholds.append(active.strip.endpoints())
             if active.vertices is not None:
@@ -128,6 +134,8 @@ class _Tap:
             recoveries=tuple(_as_dict(r) for r in run.recoveries),
             interventions=tuple(self._stamped(_as_dict(i)) for i in run.interventions),
             real_time_factor=self._rtf,
+            active_anomaly_ids=frozenset(active_ids),
+            taken_at=now,
         )
 
 
@@ -152,10 +160,11 @@ class _RunRecord:
     started_at: float
     ended_at: float | None = None
     stopped: bool = False
-    unsubscribe: Callable[[], None] | None = None
     tree_shapes: dict[tuple[str, int], _TreeShape] = field(default_factory=dict)
     placed: dict[int, s.AnomalyPlaced] = field(default_factory=dict)
     placed_at: dict[int, float] = field(default_factory=dict)
+    placed_clock: dict[int, float] = field(default_factory=dict)
+    """perf_counter() at placement, to tell "not seen by the tap yet" from "gone"."""
     """What the API answered for each anomaly it placed, by sim id (cells, auto, when)."""
 
 
@@ -167,11 +176,14 @@ class RunService:
         self.default_map = settings.map
         self._lock = threading.RLock()
         self._grids: dict[str, tuple[GridMap, list[Doorway]]] = {}
+        self._sources: dict[str, str] = {}
+        """Map name (as /api/maps lists it) -> what it was loaded from (bundled name or path)."""
         self._records: dict[str, _RunRecord] = {}
         self._current: _RunRecord | None = None
         self._ids = itertools.count(1)
-        self._subscribers: list[Callable[[dict[str, Any]], None]] = []
-        self._snapshot_cache: tuple[object, dict[str, Any]] | None = None
+        self.bus = EventBus(history=0)
+        """The one bus every run of this service publishes on (the websocket reads it)."""
+        self._snapshot_cache: tuple[tuple[object, ...], dict[str, Any]] | None = None
         self._fmea: list[s.FmeaRow] | None = None
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -187,19 +199,30 @@ class RunService:
             self._end(record, stopped=not record.run.finished)
 
     # -- maps and FMEA -----------------------------------------------------------------------
-    def _grid(self, name: str) -> tuple[GridMap, list[Doorway]]:
+    def _source(self, name_or_source: str) -> str:
+        """What to load for a map given by its listed name, a bundled name or a path."""
+        return self._sources.get(name_or_source, name_or_source)
+
+    def _grid(self, name_or_source: str) -> tuple[GridMap, list[Doorway]]:
+        source = self._source(name_or_source)
         with self._lock:
-            if name not in self._grids:
+            if source not in self._grids:
                 try:
-                    grid = load_map(name)
+                    grid = load_map(source)
                 except MapError as exc:
                     raise InvalidInput(f"map: {exc}", field="map") from None
-                self._grids[name] = (grid, find_doorways(grid))
-            return self._grids[name]
+                self._grids[source] = (grid, find_doorways(grid))
+                self._sources.setdefault(grid.name, source)
+            return self._grids[source]
+
+    @property
+    def default_map_name(self) -> str:
+        """The default map's name as /api/maps lists it (the setting may be a path)."""
+        return self._grid(self.default_map)[0].name
 
     def maps(self) -> list[s.MapInfo]:
-        names = list(dict.fromkeys([*bundled_map_names(), self.default_map]))
-        return [_map_info(*self._grid(n)) for n in names]
+        sources = list(dict.fromkeys([*bundled_map_names(), self.default_map]))
+        return [_map_info(*self._grid(n), source=n) for n in sources]
 
     def fmea(self) -> list[s.FmeaRow]:
         if self._fmea is None:
@@ -208,7 +231,7 @@ class RunService:
 
     # -- runs --------------------------------------------------------------------------------
     def start_run(self, request: s.RunRequest) -> s.RunSummary:
-        map_name = request.map or self.default_map
+        map_name = self._source(request.map or self.default_map)
         grid, _ = self._grid(map_name)
         try:
             scenario = Scenario.from_dict(
@@ -222,7 +245,7 @@ class RunService:
                     "auto_ack_s": None,
                 }
             )
-            run = Run(scenario, grid=grid)
+            run = Run(scenario, grid=grid, bus=self.bus)
         except ScenarioError as exc:
             field_name = "planner" if "planner" in str(exc) else None
             raise InvalidInput(str(exc), field=field_name) from None
@@ -246,7 +269,6 @@ class RunService:
                 speed=speed,
                 started_at=time.time(),
             )
-            record.unsubscribe = run.bus.subscribe(self._forwarder(record))
             self._records[record.id] = record
             self._current = record
         run.start(None if speed == "max" else float(speed))
@@ -264,9 +286,6 @@ class RunService:
         run.shutdown()
         if record.ended_at is None:
             record.ended_at = time.time()
-        if record.unsubscribe is not None:
-            record.unsubscribe()
-            record.unsubscribe = None
 
     def list_runs(self) -> list[s.RunSummary]:
         with self._lock:
@@ -284,7 +303,7 @@ class RunService:
         record = self._current
         if record is None:
             return None, "idle"
-        return record.id, self._state(record).value
+        return record.id, str(self._state(record))
 
     # -- current run -------------------------------------------------------------------------
     def _require(self, *, live: bool = False) -> _RunRecord:
@@ -292,9 +311,7 @@ class RunService:
         if record is None:
             raise WrongState("no active run: start one with POST /api/runs")
         if live and record.run.finished:
-            raise WrongState(
-                f"run {record.id} has ended ({self._state(record).value}); start a new one"
-            )
+            raise WrongState(f"run {record.id} has ended ({self._state(record)}); start a new one")
         return record
 
     def _command(self, record: _RunRecord, name: str, *args: Any) -> Any:
@@ -380,6 +397,7 @@ class RunService:
     def _remember(self, record: _RunRecord, placed: s.AnomalyPlaced) -> s.AnomalyPlaced:
         record.placed[placed.id] = placed
         record.placed_at[placed.id] = record.run.snapshot.sim_time
+        record.placed_clock[placed.id] = time.perf_counter()
         return placed
 
     def inject_detection(self, request: s.DetectionRequest) -> s.DetectionAccepted:
@@ -465,46 +483,42 @@ class RunService:
 
     # -- events and snapshots for the websocket and the viewer -------------------------------
     def subscribe(self, callback: Callable[[dict[str, Any]], None]) -> Callable[[], None]:
-        with self._lock:
-            self._subscribers.append(callback)
+        """Call `callback(message)` for every event of every run (an `EventMessage` dict, on
+        the run owner's thread); returns the unsubscribe function."""
 
-        def unsubscribe() -> None:
-            with self._lock:
-                if callback in self._subscribers:
-                    self._subscribers.remove(callback)
-
-        return unsubscribe
-
-    def _forwarder(self, record: _RunRecord) -> Callable[[Event], None]:
         def forward(event: Event) -> None:
-            data = event.to_dict()
-            kind = data.pop("kind")
-            message = {
-                "type": kind,
-                "run_id": record.id,
-                "sim_time": data.pop("sim_time"),
-                "wall_time": data.pop("wall_time"),
-                "data": _plain(data),
-            }
-            for callback in list(self._subscribers):
-                try:
-                    callback(message)
-                except Exception:  # a broken reader must not break the owner thread
-                    log.exception("event subscriber failed")
+            callback(self._event_message(event))
 
-        return forward
+        return self.bus.subscribe(forward)
+
+    def _event_message(self, event: Event) -> dict[str, Any]:
+        # Only the current run ticks, so the current run published it: a new run is made
+        # current only after the old one's owner thread has stopped (and said so on the bus).
+        record = self._current
+        data = event.to_dict()
+        return {
+            "type": data.pop("kind"),
+            "run_id": record.id if record is not None else None,
+            "sim_time": data.pop("sim_time"),
+            "wall_time": data.pop("wall_time"),
+            "data": _plain(data),
+        }
 
     def snapshot_message(self) -> dict[str, Any] | None:
         record = self._current
         if record is None:
             return None
-        snap = record.run.snapshot
-        key = (record.id, id(snap), id(record.tap.extras), record.stopped)
+        # The objects themselves, compared by identity (ids of freed objects get reused).
+        key = (record, record.run.snapshot, record.tap.extras, record.stopped)
         cached = self._snapshot_cache
-        if cached is not None and cached[0] == key:
+        if cached is not None and all(a is b for a, b in zip(cached[0], key, strict=True)):
             return cached[1]
         message = self._snapshot(record).model_dump(mode="json")
-        message["version"] = f"{record.id}:{snap.sim_time:.3f}:{id(record.tap.extras)}"
+        # The version changes with the content, not the clock: a paused run publishes a new
+        # snapshot every tick, and one that differs only in wall time is not sent again, but
+        # an anomaly placed or acknowledged while paused is.
+        content = {k: v for k, v in message.items() if k != "wall_time"}
+        message["version"] = hash(json.dumps(content, sort_keys=True, separators=(",", ":")))
         self._snapshot_cache = (key, message)
         return message
 
@@ -529,7 +543,7 @@ class RunService:
         return SceneFrame(
             grid=record.run.grid,
             run_id=record.id,
-            state=self._state(record).value,
+            state=str(self._state(record)),
             detail=snap.detail or None,
             sim_time=snap.sim_time,
             coverage=snap.coverage,
@@ -546,11 +560,11 @@ class RunService:
         )
 
     # -- conversions -------------------------------------------------------------------------
-    def _state(self, record: _RunRecord) -> s.RunState:
+    def _state(self, record: _RunRecord) -> s.ApiRunState:
         state = record.run.snapshot.state
         if record.stopped and state is RunState.ERROR:
-            return s.RunState.STOPPED
-        return s.RunState(state.value)
+            return s.STOPPED
+        return state
 
     def _snapshot(self, record: _RunRecord) -> s.RunSnapshot:
         run, snap, extras = record.run, record.run.snapshot, _extras(record)
@@ -560,6 +574,7 @@ class RunService:
         return s.RunSnapshot(
             id=record.id,
             map=record.scenario.map,
+            map_name=record.run.grid.name,
             state=self._state(record),
             detail=detail,
             sim_time=snap.sim_time,
@@ -571,7 +586,7 @@ class RunService:
             speed=record.speed,
             real_time_factor=extras.real_time_factor,
             active_tree=snap.active_tree or "",
-            anomalies=_anomalies(snap.anomalies, record),
+            anomalies=_anomalies(snap.anomalies, record, extras),
             pending_interventions=[_intervention(i) for i in extras.interventions if not _acked(i)],
             recoveries=[_recovery(i, r) for i, r in enumerate(extras.recoveries)],
             cleaned=sorted(extras.cleaned),
@@ -587,6 +602,7 @@ class RunService:
         return s.RunSummary(
             id=record.id,
             map=record.scenario.map,
+            map_name=record.run.grid.name,
             seed=record.scenario.seed,
             pipeline=record.scenario.pipeline,
             replan=record.scenario.replan,
@@ -659,9 +675,10 @@ def _extras(record: _RunRecord) -> _Extras:
     return record.tap.extras
 
 
-def _map_info(grid: GridMap, doorways: list[Doorway]) -> s.MapInfo:
+def _map_info(grid: GridMap, doorways: list[Doorway], *, source: str) -> s.MapInfo:
     return s.MapInfo(
         name=grid.name,
+        source=source,
         rows=grid.rows,
         cols=grid.cols,
         reachable_cells=grid.reachable_count,
@@ -706,13 +723,18 @@ def _placed(sim_id: int, kind: str, where: placement.Placement, auto: bool) -> s
     )
 
 
-def _anomalies(summaries: tuple[dict[str, Any], ...], record: _RunRecord) -> list[s.AnomalyInfo]:
-    """The run's anomalies; ones the API just placed are listed even before the run's own
-    summary has them (runtime refreshes its summary before it records a new anomaly's id)."""
+def _anomalies(
+    summaries: tuple[dict[str, Any], ...], record: _RunRecord, extras: _Extras
+) -> list[s.AnomalyInfo]:
+    """The run's anomalies. Runtime refreshes its summary before it records a new anomaly's id,
+    so one the API placed can be missing from it; such an anomaly is listed while it is still
+    in the world (the tap saw it) or the tap has not looked since it was placed. One that is
+    gone (a flip ended by righting the robot, a cable taken away) is not listed."""
     out = [_anomaly(a, record) for a in summaries]
     listed = {a.id for a in out}
     for sim_id, placed in record.placed.items():
-        if sim_id not in listed:
+        unseen = record.placed_clock.get(sim_id, math.inf) >= extras.taken_at
+        if sim_id not in listed and (sim_id in extras.active_anomaly_ids or unseen):
             out.append(
                 s.AnomalyInfo(
                     id=sim_id,

@@ -85,6 +85,17 @@ def server() -> Iterator[str]:
         yield base
 
 
+@pytest.fixture(autouse=True)
+def _stop_the_run_after_each_test(request: pytest.FixtureRequest) -> Iterator[None]:
+    """End the shared server's current run when a test ends: a run left going would keep
+    ticking into the next test, and tests/conftest.py clears py_trees' process-wide blackboard
+    after every test, under the running tree's feet."""
+    yield
+    if "server" in request.fixturenames:
+        base = request.getfixturevalue("server")
+        httpx.post(f"{base}/api/runs/current/stop", timeout=30)  # 409 when none is active
+
+
 @pytest.fixture
 def serve():
     """`serve(settings)`: a context manager running another server (see `serve_app`)."""

@@ -77,6 +77,9 @@ def test_maps_list_the_bundled_maps_and_the_served_one(client):
     assert rooms["doorway_cells"] == DOOR_CELLS and rooms["dock"] == [3, 1]
     assert rooms["grid"][0] == "#" * 14 and len(rooms["grid"]) == 7
     assert len(maps["custom_house"]["doorways"]) == 6
+    # Maps go by their listed name (the dashboard's picker); the source says where it came from.
+    assert rooms["source"].endswith("two_rooms.txt") and maps["bookstore"]["source"] == "bookstore"
+    assert client.get("/api/health").json()["map"] == "two_rooms"
 
 
 def test_fmea_lists_the_seven_causes_of_the_dissertation(client):
@@ -131,6 +134,7 @@ def test_run_lifecycle_pause_resume_speed_stop_and_replace(client):
     assert (
         first["seed"] == 3 and first["replan"] is False and first["map"].endswith("two_rooms.txt")
     )
+    assert first["map_name"] == "two_rooms"
     paused = client.get("/api/runs/current").json()
     time.sleep(0.2)
     assert client.get("/api/runs/current").json()["sim_time"] == paused["sim_time"]
@@ -177,7 +181,8 @@ def test_run_request_errors_name_the_field(client):
 
 
 def test_run_at_max_speed_docks_and_records_coverage(client):
-    run = client.post("/api/runs", json={"speed": "max"}).json()
+    run = client.post("/api/runs", json={"speed": "max", "map": "two_rooms"}).json()
+    assert run["map_name"] == "two_rooms" and run["map"].endswith("two_rooms.txt")
     done = wait_for(client, lambda s: s["state"] in ("docked", "error"), timeout=30)
     assert done["state"] == "docked", done["detail"]
     assert done["coverage"] > 0.8 and done["cleaned_cells"] == len(done["cleaned"])
@@ -278,3 +283,5 @@ def test_flip_raises_an_intervention_that_is_acknowledged_once(client):
     assert_error(client.post(f"/api/interventions/{pending['id']}/ack"), 409, None, "already")
     back = wait_for(client, lambda s: s["state"] == "cleaning" and not s["pending_interventions"])
     assert back["pose"]["tilt"] < 0.3
+    # Righting the robot ended the flip: it is no longer listed as an anomaly in the world.
+    assert not [a for a in back["anomalies"] if a["type"] == "flip"]

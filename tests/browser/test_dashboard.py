@@ -67,6 +67,13 @@ def base_url():
     thread.join(timeout=10)
 
 
+@pytest.fixture(autouse=True)
+def _stop_the_run_after_each_test(base_url):
+    """A run left going would tick on after tests/conftest.py clears py_trees' blackboard."""
+    yield
+    httpx.post(f"{base_url}/api/runs/current/stop", timeout=30)  # 409 when none is active
+
+
 def cable_across_route(route: list[list[int]], grid: list[str]) -> tuple[list[int], list[int]]:
     """Two cells of a straight run across the route, 3-6 cells ahead on a straight stretch."""
     for i in range(3, min(7, len(route) - 1)):
