@@ -240,6 +240,7 @@ class Run:
         )
         if scenario.pipeline:
             self.executor.skip_cleaned_on_resume = True
+            self.executor.keep_clear = self._keep_clear_cells
             table = fmea
             if table is None:
                 table = load_fmea(FMEA_PATH, known_trees=known_tree_names())

@@ -2,7 +2,7 @@
 small text map, the run JSON's records, the ack and inject_detection commands, determinism.
 
 Whole bundled-map runs live in bench/recovery.py; these use an 8x12-cell map so the suite stays
-fast (about 20 s).
+fast (about 25 s).
 """
 
 from __future__ import annotations
@@ -121,6 +121,20 @@ def test_cable_on_the_route_is_really_pushed_away(map_path):
     # Pushed down (world -y) towards the wall, by the sim's contact forces.
     assert float(np.median(moved)) > 0.15
     assert float(np.mean(after[:, 1])) < float(np.mean(before[:, 1])) - 0.15
+    assert not run.sim.jammed
+
+
+def test_cable_without_replanning_is_pushed_once_and_the_route_goes_on(map_path):
+    # The remaining original route runs through where the cable lies after the push: the steps
+    # onto its cleaned cells are rerouted around, the rest are driven at caution speed, and the
+    # oracle (resolved after the recovery) does not fire on the same cable again.
+    # (One cell further from the right wall than CABLE: the return to the detection cell at a
+    # wall-side cell of this 0.35 m-pixel map ends in a turn whose rim scrapes the wall.)
+    cable = {"type": "cable", "cells": [[5, 6], [5, 7], [5, 8], [5, 9]]}
+    run = make_run(map_path, [cable], replan=False)
+    result, _ = run_watching(run)
+    assert_recovered(result)
+    assert [r["tree"] for r in result["recoveries"]] == ["move_cable"]
     assert not run.sim.jammed
 
 

@@ -275,6 +275,12 @@ class OracleDetector:
         """The anomalies of this detector's cause still watched (not resolved)."""
         return [w.anomaly for w in self._watches.values() if not w.resolved]
 
+    @property
+    def known_anomalies(self) -> list[InjectedAnomaly]:
+        """Every anomaly of this detector's cause it was told about, resolved ones included
+        (where a pushed cable lies now, for the routes that keep off it)."""
+        return [w.anomaly for w in self._watches.values()]
+
     def set_anomalies(self, anomalies: Iterable[InjectedAnomaly]) -> None:
         """Replace the anomaly list (injected, removed or moved); other causes are ignored.
 

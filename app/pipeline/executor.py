@@ -25,8 +25,9 @@ function of a `TreeSpec`. Instructions with `cleans=False` do not add to the cle
 
 from __future__ import annotations
 
+import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from enum import StrEnum
 
 import py_trees
@@ -55,6 +56,15 @@ CLEANED_RADIUS_FRACTION = 0.4
 """A cell counts as cleaned once the robot's centre passes within this fraction of a cell side
 of the cell's centre: the centre then lies under the 0.35 m body, 3.5 cm or more inside its rim
 (0.14 m at 0.35 m cells; the follower's corner cutting was measured to stay within 0.11 m)."""
+
+CAUTION_SPEED = 0.15
+"""m/s: the speed cap while the robot's footprint ahead touches a keep-clear cell (a cable a
+recovery pushed aside). A brush roll draws a cable in when it meets it at speed (the sim's jam
+rule: 0.2 m/s forward); routes keep off those cells, but the follower cuts corners and a
+recovery can end beside the cable, so near one the robot slows as a careful vacuum does."""
+CAUTION_AHEAD_M = 0.40
+"""How far ahead of its centre (m) the footprint is checked for keep-clear cells: stopping
+distance plus one control tick at cruise, and the body's radius."""
 
 
 class ExecutorMode(StrEnum):
@@ -134,6 +144,10 @@ class Executor:
         cleaned already (the recovery did them). The run with the recovery pipeline sets it:
         without it a doorway recovery that crossed the door is followed by a GO_TO back across
         the door to the old route, which meets the threshold again, for ever."""
+        self.keep_clear: Callable[[], Collection[Cell]] | None = None
+        """Cells to keep off (the recovery controller's keep-clear cells: where a pushed cable
+        lies now). When set, resuming the remaining instructions routes around them and the
+        follower slows to CAUTION_SPEED while its footprint ahead touches one."""
         self.ticks = 0
         self._coverage_ns = keys.tree_namespace(self.id, coverage_tree)
         self._coverage_bb = keys.writer(self._coverage_ns, name=f"executor_{self.id}")
@@ -293,7 +307,31 @@ class Executor:
                 self.mode = ExecutorMode.ERROR
                 self.motion.cancel()
                 self._publish(TreeFinished, tree=self.error_tree_name or "", status=status.value)
+        self.motion.speed_cap = CAUTION_SPEED if self._near_keep_clear() else None
         self.motion.tick()
+
+    def _near_keep_clear(self) -> bool:
+        """Whether the body, now or up to CAUTION_AHEAD_M ahead, overlaps a keep-clear cell."""
+        if self.keep_clear is None or not self.motion.active:
+            return False
+        cells = self.keep_clear()
+        if not cells:
+            return False
+        pose = self.robot.pose()
+        cos_y, sin_y = math.cos(pose.yaw), math.sin(pose.yaw)
+        radius = 0.175
+        for ahead in (0.0, 0.1, 0.2, 0.3, CAUTION_AHEAD_M - radius):
+            for side in (-radius, 0.0, radius):
+                x = pose.x + cos_y * ahead - sin_y * side
+                y = pose.y + sin_y * ahead + cos_y * side
+                if self.grid.world_to_cell(x, y) in cells:
+                    return True
+            # The front rim.
+            x = pose.x + cos_y * (ahead + radius)
+            y = pose.y + sin_y * (ahead + radius)
+            if self.grid.world_to_cell(x, y) in cells:
+                return True
+        return False
 
     def _track_cleaned(self) -> None:
         if self.mode is ExecutorMode.ERROR_TREE:
@@ -423,7 +461,12 @@ class Executor:
             ):
                 remaining = remaining[1:]
         here = self.context.current_cell()
-        if remaining:
+        # Keep-clear cells not yet cleaned stay on the route: they are driven at CAUTION_SPEED.
+        avoid = frozenset(self.keep_clear()) if self.keep_clear is not None else frozenset()
+        avoid = avoid & self.cleaned
+        if avoid:
+            remaining = reroute_around(here, remaining, avoid)
+        elif remaining:
             nxt = remaining[0]
             if nxt.kind is InstructionKind.MOVE and nxt.cell is not None and nxt.move is not None:
                 dr, dc = nxt.move.delta
@@ -447,6 +490,41 @@ class Executor:
         for node in root.iterate():
             for client in node.blackboards:
                 client.unregister(clear=False)
+
+
+def reroute_around(
+    here: Cell, instructions: list[Instruction], avoid: Collection[Cell]
+) -> list[Instruction]:
+    """The route of `instructions` from `here` without MOVE steps onto `avoid` cells.
+
+    What the dissertation's no-replan mode does after a cable was pushed: keep the remaining
+    order, drop the steps onto the cells the cable lies in now, and reach the next remaining
+    cell by a GO_TO (a shortest path, which the runtime's path finder keeps off those cells).
+    A MOVE whose start is not where the previous step ended becomes a GO_TO as well, as does
+    the first one when the robot is not at its start.
+    """
+    out: list[Instruction] = []
+    at: Cell | None = here
+    for ins in instructions:
+        if ins.kind is InstructionKind.MOVE and ins.cell is not None and ins.move is not None:
+            if ins.cell in avoid:
+                continue
+            dr, dc = ins.move.delta
+            start = (ins.cell[0] - dr, ins.cell[1] - dc)
+            if at == start:
+                out.append(ins)
+            elif at != ins.cell:
+                out.append(Instruction.go_to(ins.cell))
+            at = ins.cell
+        elif ins.kind is InstructionKind.GO_TO and ins.cell is not None:
+            if ins.cell in avoid:
+                continue
+            out.append(ins)
+            at = ins.cell
+        else:
+            out.append(ins)
+            at = None
+    return out
 
 
 def plan_route_with(

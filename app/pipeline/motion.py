@@ -337,6 +337,9 @@ class MotionController:
         self._remaining = 0.0
         self._waypoint_count = 0
         self._carrot: Point | None = None
+        self.speed_cap: float | None = None
+        """Upper bound (m/s) on the path follower's forward speed, set per tick by its owner
+        (the executor slows near a pushed cable); None: cruise."""
 
     # -- goals ---------------------------------------------------------------------------
 
@@ -531,6 +534,8 @@ class MotionController:
         self._rotating = False
         curvature = 2.0 * ly / d2 if d2 > 1e-9 else 0.0
         v = cfg.desired_speed
+        if self.speed_cap is not None:
+            v = min(v, self.speed_cap)
         if abs(curvature) > 1e-9:
             radius = 1.0 / abs(curvature)
             if radius < cfg.regulated_min_radius:

@@ -338,7 +338,7 @@ class RecoveryController:
         for cause in self.detectors.detectors:
             oracle = self.detectors.oracle(cause)
             if oracle is not None:
-                for anomaly in oracle.anomalies:
+                for anomaly in oracle.known_anomalies:
                     out[anomaly.anomaly_id] = anomaly.cells
         return out
 
@@ -516,6 +516,10 @@ class RecoveryController:
                 key = record.detection.anomaly_id or f"response_{record.id}"
                 expected = record.details.get("expected_cable_cells", record.detection.cells)
                 self._keep_clear[key] = frozenset((int(r), int(c)) for r, c in expected)
+                # Dealt with: from now on routes keep off its cells and the executor drives at
+                # caution speed near it. Firing again on it only repeated the push on a cable
+                # already against the wall (25 identical recoveries measured), so stop watching.
+                self._resolve(record)
             self._finish(ResponseOutcome.SUCCEEDED)
             self.state = ResponderState.IDLE
             self.executor.end_error_state(replan=self.replan)
@@ -583,6 +587,10 @@ class RecoveryController:
         record = next((r for r in self.responses if r.id == intervention.response_id), None)
         if record is None or record.detection.cause not in self.settled_by_person:
             return
+        self._resolve(record)
+
+    def _resolve(self, record: ResponseRecord) -> None:
+        """Tell the oracle of the record's cause to stop watching its anomaly."""
         anomaly_id = record.detection.anomaly_id
         if self.detectors is None or anomaly_id is None:
             return
@@ -655,15 +663,21 @@ def planners_avoiding(
     the trip to the dock go around a cable that a recovery pushed out of the way.
 
     Those cells are either cleaned already or were swept by the recovery, so dropping them from
-    the plan's targets loses nothing. Falls back to the whole map when the robot or the goal
-    would be cut off.
+    the plan's targets loses nothing; ones not cleaned yet stay targets of a coverage plan. The
+    start (and a path's goal) stays free even when it is
+    one of them: a cable sweep ends with the robot beside the cable, often in one of the cells
+    the cable now touches, and blocking the start made every plan fall back to the whole map,
+    whose route then ran straight over the cable. Falls back to the whole map only when the
+    robot or the goal would be cut off.
     """
     from app.pipeline import planner as planning
 
     name = planner or planning.DEFAULT_PLANNER
 
-    def narrowed() -> GridMap:
-        cells = [c for c in keep_clear() if grid.in_bounds(c) and c != grid.dock]
+    def narrowed(*keep_free: Cell) -> GridMap:
+        cells = [
+            c for c in keep_clear() if grid.in_bounds(c) and c != grid.dock and c not in keep_free
+        ]
         if not cells:
             return grid
         free = grid.free.copy()
@@ -672,7 +686,10 @@ def planners_avoiding(
         return replace(grid, free=free)
 
     def plan_route(start: Cell, cleaned: frozenset[Cell]) -> list[Instruction]:
-        for candidate in (narrowed(), grid):
+        # Cells under the cable that still need cleaning stay targets: the executor drives
+        # onto them below the brush's jam speed (CAUTION_SPEED), so coverage can still be full.
+        dirty = [c for c in keep_clear() if c not in cleaned]
+        for candidate in (narrowed(start, *dirty), grid):
             try:
                 plan = planning.plan_coverage(candidate, start, cleaned=cleaned, planner=name)
             except ValueError:
@@ -682,7 +699,7 @@ def planners_avoiding(
 
     def path_to(a: Cell, b: Cell) -> list[Cell]:
         try:
-            return planning.shortest_path(narrowed(), a, b)
+            return planning.shortest_path(narrowed(a, b), a, b)
         except ValueError:
             return planning.shortest_path(grid, a, b)
 

@@ -376,5 +376,31 @@ def test_keep_clear_cells_follow_the_moved_cable():
     assert ctl.keep_clear_cells() == moved.cells
     plan_route, path_to = planners_avoiding(grid, ctl.keep_clear_cells)
     assert not set(path_to((5, 4), (7, 4))) & moved.cells
-    route = plan_route((5, 4), frozenset())
+    # Cleaned cable cells are kept off; ones not yet cleaned stay targets (driven slowly).
+    route = plan_route((5, 4), moved.cells)
     assert not {i.cell for i in route} & moved.cells
+    route = plan_route((5, 4), frozenset())
+    assert moved.cells <= {i.cell for i in route}
+    # The start stays plannable when the robot stands on a keep-clear cell (a sweep ends there).
+    route = plan_route((6, 4), moved.cells - {(6, 4)})
+    assert not {i.cell for i in route} & (moved.cells - {(6, 4)})
+
+
+def test_a_succeeded_cable_recovery_stops_the_oracle_watching_it():
+    grid = GridMap.from_text(
+        "\n".join(["##########", "#D.......#"] + ["#........#"] * 6 + ["##########"])
+    )
+    ex = FakeExecutor()
+    cable = InjectedAnomaly("c", Cause.CABLE, {(4, c) for c in range(2, 7)})
+    bank = build_detectors([cable])
+    ctl = RecoveryController(FMEA, default_responders(), ex, grid, detectors=bank)
+    hit = Detection(
+        Cause.CABLE, tuple(sorted(cable.cells)), {}, 0.0, tick=1, robot_cell=(2, 4), anomaly_id="c"
+    )
+    ctl.tick(observe(1, cell=(2, 4)), [hit])
+    assert [a.anomaly_id for a in bank.oracle(Cause.CABLE).anomalies] == ["c"]
+    ex.error_tree_status = Status.SUCCESS
+    ctl.tick(observe(2))
+    assert bank.oracle(Cause.CABLE).anomalies == []
+    # Its live cells still keep later routes off it.
+    assert ctl.keep_clear_cells() == cable.cells
