@@ -585,13 +585,57 @@ def find_doorways(grid: GridMap) -> list[Doorway]:
     The dissertation marks 1-cell gaps between obstacles at 0.45 m cells; real doors of 0.7-0.9 m
     are two cells wide at 0.35 m, so this finds gaps of 1-3 cells between wall runs (>= 2 cells
     of wall on each side along the wall's line), 1-2 cells deep (a wall that straddles two cell
-    rows), with open floor on both sides.
+    rows), with open floor on both sides. A door joins two rooms: with the gap blocked, the way
+    round from one side to the other is long or gone. A gap with a short way round (at most
+    `MIN_DOOR_DETOUR_CELLS`) is a gap between furniture, shelves or a wall and a table, not a
+    door (measured on the bundled maps: such gaps have ways round of 9-24 cells, doors 46 or
+    more).
     """
     free = grid.reachable
     doors = [Doorway(cells, "vertical") for cells in _find_vertical_passages(free)]
     for cells in _find_vertical_passages(free.T):
         doors.append(Doorway(tuple((c, r) for r, c in cells), "horizontal"))
+    doors = [d for d in doors if _way_round(free, d, MIN_DOOR_DETOUR_CELLS) is None]
     return sorted(doors, key=lambda d: min(d.cells))
+
+
+MIN_DOOR_DETOUR_CELLS = 30
+"""With a door blocked, the way round between its two sides is longer than this (10.5 m of
+0.35 m cells) or there is none."""
+
+
+def _way_round(free: np.ndarray, door: Doorway, limit: int) -> int | None:
+    """Cells of the shortest way between the door's two sides with the door blocked, if <= limit."""
+    rows = sorted({r for r, _ in door.cells})
+    cols = sorted({c for _, c in door.cells})
+    if door.passage == "vertical":
+        start, goal = (rows[0] - 1, cols[0]), (rows[-1] + 1, cols[0])
+    else:
+        start, goal = (rows[0], cols[0] - 1), (rows[0], cols[-1] + 1)
+    blocked = set(door.cells)
+    n_rows, n_cols = free.shape
+    dist = {start: 0}
+    queue = deque([start])
+    while queue:
+        cell = queue.popleft()
+        d = dist[cell]
+        if cell == goal:
+            return d
+        if d >= limit:
+            continue
+        r, c = cell
+        for dr, dc in _NEIGHBOUR_ORDER:
+            n = (r + dr, c + dc)
+            if (
+                0 <= n[0] < n_rows
+                and 0 <= n[1] < n_cols
+                and free[n]
+                and n not in blocked
+                and n not in dist
+            ):
+                dist[n] = d + 1
+                queue.append(n)
+    return None
 
 
 def doorway_of(grid: GridMap, cell: Cell, doorways: list[Doorway] | None = None) -> Doorway | None:

@@ -76,7 +76,7 @@ def test_maps_list_the_bundled_maps_and_the_served_one(client):
     assert rooms["cell_size"] == pytest.approx(0.35)
     assert rooms["doorway_cells"] == DOOR_CELLS and rooms["dock"] == [3, 1]
     assert rooms["grid"][0] == "#" * 14 and len(rooms["grid"]) == 7
-    assert len(maps["custom_house"]["doorways"]) == 6
+    assert len(maps["custom_house"]["doorways"]) == 5
     # Maps go by their listed name (the dashboard's picker); the source says where it came from.
     assert rooms["source"].endswith("two_rooms.txt") and maps["bookstore"]["source"] == "bookstore"
     assert client.get("/api/health").json()["map"] == "two_rooms"

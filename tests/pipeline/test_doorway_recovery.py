@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
-from app.maps import GridMap, find_doorways, load_map
+from app.maps import GridMap, find_doorways, load_map, tile_free
 from app.pipeline.detectors import Cause, Detection
 from app.pipeline.fmea import Solution, SolutionKind
 from app.pipeline.instructions import InstructionKind, Move
@@ -93,12 +94,36 @@ def test_two_cell_door_from_below_crosses_one_lane_straight():
     assert (6, 5) in plan.traversed_cells and (6, 4) not in plan.traversed_cells
 
 
+def wide_door_rooms() -> GridMap:
+    """Two rooms of 0.35 m cells (7 px of 5 cm) joined by a three-cell door with 15 cm to spare.
+
+    The wall runs along cell row 5; its opening frees cells 4-6 of that row exactly, plus three
+    more pixels beyond cell 6 (15 cm of floor between lane 6 and the jamb).
+    """
+    tile, res = 7, 0.05
+    rows, cols = 11, 12
+    px = np.ones((rows * tile, cols * tile), dtype=bool)
+    px[:tile, :] = px[-tile:, :] = px[:, :tile] = px[:, -tile:] = False
+    px[5 * tile : 6 * tile, :] = False
+    px[5 * tile : 6 * tile, 4 * tile : 7 * tile + 3] = True
+    return GridMap(
+        name="wide_door",
+        free=tile_free(px, tile),
+        dock=(8, 2),
+        cell_size=tile * res,
+        resolution=res,
+        tile_px=tile,
+        pixel_free=px,
+    )
+
+
 def test_a_lane_with_room_to_spare_is_crossed_on_its_centre_line():
-    grid = load_map("small_house")
-    door = next(d for d in find_doorways(grid) if (18, 32) in d.cells)
-    crossing = plan_crossing(grid, door, (17, 32), entering=(18, 32))
-    # Lane 32 of this three-cell door has 15 cm of floor beyond it and lane 31 on the other side.
-    assert crossing.lane == 32 and crossing.clearance_m == pytest.approx(0.15)
+    grid = wide_door_rooms()
+    door = next(d for d in find_doorways(grid) if (5, 6) in d.cells)
+    assert door.width_cells == 3
+    crossing = plan_crossing(grid, door, (4, 6), entering=(5, 6))
+    # Lane 6 of this three-cell door has 15 cm of floor beyond it and lane 5 on the other side.
+    assert crossing.lane == 6 and crossing.clearance_m == pytest.approx(0.15)
 
 
 def test_a_cleaned_lane_gives_way_to_the_other():
