@@ -35,19 +35,23 @@ class Canvas:
         """Free floor over tiles r0..r1, c0..c1 (inclusive), walls included in the rectangle."""
         self.img[self._px(r0) : self._px(r1 + 1), self._px(c0) : self._px(c1 + 1)] = FREE
 
-    def hwall(self, r: int, c0: int, c1: int, doors: tuple[int, ...] = ()) -> None:
-        """Wall along tile row r from tile c0 to c1; a door opening at each two tiles (c, c+1)."""
+    def hwall(
+        self, r: int, c0: int, c1: int, doors: tuple[int, ...] = (), width: int = 2
+    ) -> None:
+        """Wall along tile row r from tile c0 to c1; a door opening `width` tiles from each c."""
         y = self._px(r) + 2
         self.img[y : y + 3, self._px(c0) + 2 : self._px(c1) + 5] = WALL
         for c in doors:
-            self.img[y : y + 3, self._px(c) - 1 : self._px(c + 2) + 1] = FREE
+            self.img[y : y + 3, self._px(c) - 1 : self._px(c + width) + 1] = FREE
 
-    def vwall(self, c: int, r0: int, r1: int, doors: tuple[int, ...] = ()) -> None:
-        """Wall along tile column c from tile r0 to r1; a door opening at tiles (r, r+1)."""
+    def vwall(
+        self, c: int, r0: int, r1: int, doors: tuple[int, ...] = (), width: int = 2
+    ) -> None:
+        """Wall along tile column c from tile r0 to r1; a door opening `width` tiles from each r."""
         x = self._px(c) + 2
         self.img[self._px(r0) + 2 : self._px(r1) + 5, x : x + 3] = WALL
         for r in doors:
-            self.img[self._px(r) - 1 : self._px(r + 2) + 1, x : x + 3] = FREE
+            self.img[self._px(r) - 1 : self._px(r + width) + 1, x : x + 3] = FREE
 
     def block(self, y0: float, x0: float, y1: float, x1: float) -> None:
         """Furniture in tile units (fractions allowed): black outline, unknown interior."""
@@ -92,7 +96,8 @@ def small_house() -> tuple[Canvas, tuple[int, int]]:
     cv.hwall(11, 0, 34, doors=(6, 17, 28))
     cv.vwall(12, 0, 11)
     cv.vwall(23, 0, 11, doors=(3,))
-    cv.vwall(20, 11, 26, doors=(18,))
+    # Kitchen to living room: an open-plan arch of 1.15 m (three cells), wider than the doors.
+    cv.vwall(20, 11, 26, doors=(18,), width=3)
     # Bedroom 1: double bed against the top wall, bedside table, wardrobe.
     cv.block(1, 3, 6, 8)
     cv.block(1, 8.2, 2, 9.2)
