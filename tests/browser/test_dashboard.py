@@ -75,8 +75,12 @@ def _stop_the_run_after_each_test(base_url):
 
 
 def cable_across_route(route: list[list[int]], grid: list[str]) -> tuple[list[int], list[int]]:
-    """Two cells of a straight run across the route, 3-6 cells ahead on a straight stretch."""
-    for i in range(3, min(7, len(route) - 1)):
+    """Two cells of a straight run across the route, 3-11 cells ahead on a straight stretch.
+
+    How far the robot has gone when the route is read depends on timing, and the route zigzags
+    in places, so the search reaches past the first few cells.
+    """
+    for i in range(3, min(12, len(route) - 1)):
         (r0, c0), (r, c), (r1, c1) = route[i - 1], route[i], route[i + 1]
         if (r - r0, c - c0) != (r1 - r, c1 - c):
             continue
