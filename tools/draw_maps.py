@@ -35,18 +35,14 @@ class Canvas:
         """Free floor over tiles r0..r1, c0..c1 (inclusive), walls included in the rectangle."""
         self.img[self._px(r0) : self._px(r1 + 1), self._px(c0) : self._px(c1 + 1)] = FREE
 
-    def hwall(
-        self, r: int, c0: int, c1: int, doors: tuple[int, ...] = (), width: int = 2
-    ) -> None:
+    def hwall(self, r: int, c0: int, c1: int, doors: tuple[int, ...] = (), width: int = 2) -> None:
         """Wall along tile row r from tile c0 to c1; a door opening `width` tiles from each c."""
         y = self._px(r) + 2
         self.img[y : y + 3, self._px(c0) + 2 : self._px(c1) + 5] = WALL
         for c in doors:
             self.img[y : y + 3, self._px(c) - 1 : self._px(c + width) + 1] = FREE
 
-    def vwall(
-        self, c: int, r0: int, r1: int, doors: tuple[int, ...] = (), width: int = 2
-    ) -> None:
+    def vwall(self, c: int, r0: int, r1: int, doors: tuple[int, ...] = (), width: int = 2) -> None:
         """Wall along tile column c from tile r0 to r1; a door opening `width` tiles from each r."""
         x = self._px(c) + 2
         self.img[self._px(r0) + 2 : self._px(r1) + 5, x : x + 3] = WALL
