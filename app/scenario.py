@@ -16,11 +16,11 @@ validates the cells against the map. Every error is one `ScenarioError` naming t
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from app.jsonio import read_json
 from app.maps import Cell, GridMap
 
 ANOMALY_TYPES = ("doorway", "cable", "flip")
@@ -161,14 +161,7 @@ class Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """Read a scenario JSON file. A relative map path is taken relative to the file."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read scenario file: {exc.strerror}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid JSON: {exc.msg} (line {exc.lineno})") from None
+    data = read_json(path, ScenarioError, "scenario file")
     scenario = Scenario.from_dict(data, source=str(path))
     map_ref = Path(scenario.map)
     if map_ref.suffix and not map_ref.is_absolute() and (path.parent / map_ref).exists():

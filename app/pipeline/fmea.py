@@ -13,13 +13,13 @@ import the tree registry. Every error is an `FmeaError` naming the row and the f
 
 from __future__ import annotations
 
-import json
 from collections.abc import Collection, Iterator, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
 from typing import Any, TypeVar
 
+from app.jsonio import read_json
 from app.pipeline.detectors import Cause
 
 FMEA_VERSION = 1
@@ -246,12 +246,5 @@ def _enum(enum: type[_E], value: Any, at: str, field_name: str) -> _E:
 def load_fmea(path: Path | str, *, known_trees: Collection[str]) -> FmeaTable:
     """Read and validate an FMEA JSON file. Raises FmeaError naming the file."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise FmeaError(f"{path}: cannot read the FMEA table: {exc.strerror or exc}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise FmeaError(f"{path}: not valid JSON: {exc.msg} (line {exc.lineno})") from None
+    data = read_json(path, FmeaError, "the FMEA table")
     return FmeaTable.from_dict(data, known_trees=known_trees, where=str(path))
