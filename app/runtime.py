@@ -601,6 +601,8 @@ class Run:
                         raise ScenarioError(f"scenario: anomalies[{item.index}]: {exc}") from None
                     # A timed anomaly that cannot be placed now (the robot stands on it) waits.
                     continue
+                # Summaries list what has a sim id, so refresh once the id is recorded.
+                self._refresh_anomalies()
 
     def _add_to_sim(self, entry: AnomalyEntry) -> int:
         spec: AnomalySpec
@@ -612,7 +614,6 @@ class Run:
         else:
             spec = Flip(direction=entry.direction)
         sim_id = self.sim.add_anomaly(spec)
-        self._refresh_anomalies()
         self._tell_oracles()
         self._publish_event(
             AnomalyChanged, anomaly=entry.type, action="added", cells=tuple(entry.cells)
@@ -624,6 +625,7 @@ class Run:
         item = _Scheduled(len(self._scheduled), entry)
         item.sim_id = self._add_to_sim(entry)
         self._scheduled.append(item)
+        self._refresh_anomalies()
         return item.sim_id
 
     def remove_anomaly(self, sim_id: int) -> None:

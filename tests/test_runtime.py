@@ -13,7 +13,7 @@ import pytest
 from app import run_cli
 from app.pipeline.observer import FailureReason
 from app.runtime import Run, RunState
-from app.scenario import Scenario
+from app.scenario import AnomalyEntry, Scenario
 
 TWO_ROOMS = """
 ############
@@ -143,3 +143,18 @@ def test_run_cli_json_and_bad_scenario(map_path, tmp_path, capsys):
     assert args.func(args) == 2
     err = capsys.readouterr().err
     assert "anomalies[0].cell" in err and err.count("\n") == 1
+
+
+def test_an_added_anomaly_is_in_the_next_snapshot(map_path):
+    scenario = Scenario.from_dict({"map": map_path, "pipeline": False})
+    r = Run(scenario)
+    r.tick()
+    assert r.snapshot.anomalies == ()
+    sim_id = r.add_anomaly(AnomalyEntry("cable", cells=((3, 8), (4, 8))))
+    r.tick()
+    assert [a["id"] for a in r.snapshot.anomalies] == [sim_id]
+    assert r.snapshot.anomalies[0]["cells"] == [[3, 8], [4, 8]]
+    timed = Run(Scenario.from_dict({"map": map_path, "pipeline": False, "anomalies": [
+        {"type": "cable", "cells": [[3, 8], [4, 8]]}]}))  # fmt: skip
+    timed.tick()
+    assert [a["type"] for a in timed.snapshot.anomalies] == ["cable"]
