@@ -355,7 +355,8 @@ def test_acknowledging_a_cable_intervention_settles_the_cable():
     assert [a.anomaly_id for a in bank.oracle(Cause.DOORWAY_BOUNDARY).anomalies] == ["d"]
 
 
-def test_keep_clear_cells_follow_the_moved_cable():
+def start_cable_recovery():
+    """A room with a 5-cell cable; its detection has started a move_cable recovery."""
     grid = GridMap.from_text(
         "\n".join(["##########", "#D.......#"] + ["#........#"] * 6 + ["##########"])
     )
@@ -367,6 +368,11 @@ def test_keep_clear_cells_follow_the_moved_cable():
         Cause.CABLE, tuple(sorted(cable.cells)), {}, 0.0, tick=1, robot_cell=(2, 4), anomaly_id="c"
     )
     ctl.tick(observe(1, cell=(2, 4)), [hit])
+    return grid, ex, cable, bank, ctl
+
+
+def test_keep_clear_cells_follow_the_moved_cable():
+    grid, ex, cable, bank, ctl = start_cable_recovery()
     assert ctl.keep_clear_cells() == frozenset()
     ex.error_tree_status = Status.SUCCESS
     ctl.tick(observe(2))
@@ -387,17 +393,7 @@ def test_keep_clear_cells_follow_the_moved_cable():
 
 
 def test_a_succeeded_cable_recovery_stops_the_oracle_watching_it():
-    grid = GridMap.from_text(
-        "\n".join(["##########", "#D.......#"] + ["#........#"] * 6 + ["##########"])
-    )
-    ex = FakeExecutor()
-    cable = InjectedAnomaly("c", Cause.CABLE, {(4, c) for c in range(2, 7)})
-    bank = build_detectors([cable])
-    ctl = RecoveryController(FMEA, default_responders(), ex, grid, detectors=bank)
-    hit = Detection(
-        Cause.CABLE, tuple(sorted(cable.cells)), {}, 0.0, tick=1, robot_cell=(2, 4), anomaly_id="c"
-    )
-    ctl.tick(observe(1, cell=(2, 4)), [hit])
+    grid, ex, cable, bank, ctl = start_cable_recovery()
     assert [a.anomaly_id for a in bank.oracle(Cause.CABLE).anomalies] == ["c"]
     ex.error_tree_status = Status.SUCCESS
     ctl.tick(observe(2))
