@@ -25,7 +25,8 @@ TWO_ROOMS = """
 """
 
 CABLE = {"type": "cable", "cells": [[5, 7], [5, 8], [5, 9], [5, 10]]}
-"""On the route in the right room, one cell off the bottom wall: pushed down against it."""
+"""On the route in the right room, one cell off the bottom wall: pushed down against it, or up
+onto the floor above when that is cleaned already (the fewest free cells, step B)."""
 
 
 @pytest.fixture(scope="module")
@@ -115,12 +116,16 @@ def test_cable_on_the_route_is_really_pushed_away(map_path):
     result, _ = run_watching(run)
     assert_recovered(result)
     (recovery,) = result["recoveries"]
-    assert recovery["tree"] == "move_cable" and recovery["details"]["push"] == "down"
+    assert recovery["tree"] == "move_cable"
+    push = recovery["details"]["push"]
     (after,) = [a.vertices for a in run.sim.anomalies() if a.vertices is not None]
     moved = np.linalg.norm(after[:, :2] - before[:, :2], axis=1)
-    # Pushed down (world -y) towards the wall, by the sim's contact forces.
+    # Pushed the way the responder chose (row 0 is the top: "up" is world +y), by the sim's
+    # contact forces.
+    assert push in ("up", "down")
+    sign = 1.0 if push == "up" else -1.0
     assert float(np.median(moved)) > 0.15
-    assert float(np.mean(after[:, 1])) < float(np.mean(before[:, 1])) - 0.15
+    assert sign * (float(np.mean(after[:, 1])) - float(np.mean(before[:, 1]))) > 0.15
     assert not run.sim.jammed
 
 

@@ -96,6 +96,8 @@ class PlanMade(Event):
     start: tuple[int, int]
     moves: int
     cleaned_before: int
+    source: str = "planner"
+    """"planner" (a fresh plan) or "repaired" (the old route cut short after a recovery)."""
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -47,6 +47,8 @@ from app.pipeline.events import (
 )
 from app.pipeline.instructions import Cell, Instruction, InstructionKind, moves_to_instructions
 from app.pipeline.motion import ClearanceMap, FollowerConfig, MotionController
+from app.pipeline.planner import moves_of, target_cells
+from app.pipeline.planning.repair import repair_route, route_cost
 from app.pipeline.robot_io import RobotIO
 from app.pipeline.trees import TREES, VACUUM_COVERAGE, TreeBuilder, TreeSpec
 
@@ -128,7 +130,7 @@ class Executor:
             robot=robot,
             motion=self.motion,
             grid=grid,
-            plan_route=plan_route,
+            plan_route=self._plan_route,
             path_to=path_to,
             on_plan=self._on_plan,
         )
@@ -149,6 +151,12 @@ class Executor:
         lies now). When set, resuming the remaining instructions routes around them and the
         follower slows to CAUTION_SPEED while its footprint ahead touches one."""
         self.ticks = 0
+        self._planner = plan_route
+        self._resume_route_after: list[Instruction] | None = None
+        """Set by end_error_state(replan=True): the coverage instructions left when the
+        recovery started, the route `_plan_route` repairs and scores against a fresh plan."""
+        self.last_plan_source = ""
+        """Where the last coverage plan came from: "planner" or "repaired" (see _plan_route)."""
         self._coverage_ns = keys.tree_namespace(self.id, coverage_tree)
         self._coverage_bb = keys.writer(self._coverage_ns, name=f"executor_{self.id}")
         self._coverage_root = self._build(coverage_tree, self._coverage_ns)
@@ -173,8 +181,36 @@ class Executor:
     def _on_plan(self, start: Cell, instructions: list[Instruction]) -> None:
         self.plans += 1
         self._publish(
-            PlanMade, start=start, moves=len(instructions), cleaned_before=len(self.cleaned)
+            PlanMade,
+            start=start,
+            moves=len(instructions),
+            cleaned_before=len(self.cleaned),
+            source=self.last_plan_source,
         )
+
+    def _plan_route(self, start: Cell, cleaned: frozenset[Cell]) -> list[Instruction]:
+        """The coverage plan from `start`: the planner's, or after a recovery (replanning) the
+        cheaper by `route_cost` of a fresh plan and the old route repaired (`repair_route`: the
+        remaining instructions with the stretches the recovery cleaned cut short)."""
+        fresh = self._planner(start, cleaned)
+        old, self._resume_route_after = self._resume_route_after, None
+        self.last_plan_source = "planner"
+        if not old:
+            return fresh
+        path_to = self.context.path_to
+        walk = instruction_cells(old, path_to)
+        if not walk:
+            return fresh
+        avoid = frozenset(self.keep_clear()) & cleaned if self.keep_clear is not None else ()
+        to_clean = target_cells(self.grid, cleaned)
+        repaired = repair_route(
+            start, walk, to_clean, path_to, reachable=self.grid.reachable, avoid=avoid
+        )
+        fresh_cells = [start, *(ins.cell for ins in fresh if ins.cell is not None)]
+        if route_cost(repaired) < route_cost(fresh_cells):
+            self.last_plan_source = "repaired"
+            return moves_to_instructions(start, moves_of(repaired))
+        return fresh
 
     # -- state ----------------------------------------------------------------------------
 
@@ -239,8 +275,12 @@ class Executor:
 
         The cells of the goal being followed that the robot has not passed yet (MOVE cells,
         a GO_TO path or the return-to-dock path), then the MOVE cells of the instructions after
-        it; the robot's own cell is left out. Empty outside coverage (error state, paused): a
-        recovery's own motion is not watched by the detectors that look ahead.
+        it. The robot's own cell leads the list until it is cleaned (the robot is still driving
+        to its centre), then is left out: a look-ahead of two cells thus fires in the cell before
+        a doorway only once that cell is cleaned. Measured: firing as soon as the robot's centre
+        crossed into the cell left a cell beside a door dirty, and every route back to it
+        crossed the door again (custom_house, a livelock). Empty outside coverage (error state,
+        paused): a recovery's own motion is not watched by the detectors that look ahead.
         """
         if self.mode is not ExecutorMode.COVERAGE:
             return []
@@ -263,8 +303,11 @@ class Executor:
             if ins.cell is not None:
                 cells.append(ins.cell)
         ahead = [(int(r), int(c)) for r, c in cells]
-        while ahead and ahead[0] == here:
-            ahead.pop(0)
+        if here in self.cleaned:
+            while ahead and ahead[0] == here:
+                ahead.pop(0)
+        elif not ahead or ahead[0] != here:
+            ahead.insert(0, here)
         return ahead[:count]
 
     def node_statuses(self) -> list[tuple[str, str]]:
@@ -434,6 +477,7 @@ class Executor:
             self._error_root.stop(Status.INVALID)
         self.motion.cancel()
         if replan:
+            self._resume_route_after = self.remaining_instructions
             self._coverage_bb.set(keys.PLANNED, False)
         else:
             self._resume_route(skip_cleaned=self.skip_cleaned_on_resume)
@@ -525,6 +569,28 @@ def reroute_around(
             out.append(ins)
             at = None
     return out
+
+
+def instruction_cells(
+    instructions: list[Instruction], path_to: Callable[[Cell, Cell], list[Cell]]
+) -> list[Cell]:
+    """The cell path a coverage route's MOVE and GO_TO instructions drive, from the first
+    instruction's cell (GO_TOs expanded by `path_to`); other instructions are skipped."""
+    cells: list[Cell] = []
+    for ins in instructions:
+        if ins.cell is None or ins.kind not in (InstructionKind.MOVE, InstructionKind.GO_TO):
+            continue
+        if not cells:
+            cells.append(ins.cell)
+        elif ins.kind is InstructionKind.MOVE and _adjacent(cells[-1], ins.cell):
+            cells.append(ins.cell)
+        else:
+            cells.extend(path_to(cells[-1], ins.cell)[1:])
+    return cells
+
+
+def _adjacent(a: Cell, b: Cell) -> bool:
+    return abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1
 
 
 def plan_route_with(

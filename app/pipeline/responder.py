@@ -324,11 +324,19 @@ class RecoveryController:
     def keep_clear_cells(self) -> frozenset[Cell]:
         """Cells later routes should keep off: where anomalies that a recovery moved out of the
         way lie now (the oracle's current cells when the detector bank knows the anomaly, else
-        where the responder expected it to end up)."""
+        where the responder expected it to end up). While a keep-clear recovery runs, the
+        anomaly it is moving counts too: the executor then drives the recovery's own MOVE steps
+        near it at caution speed (measured: the trip back after a sweep turned at cruise speed
+        over the cable's tail and the brush jammed, custom_house)."""
         cells: set[Cell] = set()
         current = self._anomaly_cells()
         for key, expected in self._keep_clear.items():
             cells |= current.get(key, expected)
+        record = self._current
+        if record is not None and record.keep_clear and self.state is ResponderState.RECOVERING:
+            detected = frozenset(record.detection.cells)
+            key = record.detection.anomaly_id
+            cells |= current.get(key, detected) if key else detected
         return frozenset(cells)
 
     def _anomaly_cells(self) -> dict[str, frozenset[Cell]]:

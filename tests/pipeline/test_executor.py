@@ -141,3 +141,23 @@ def test_pause_and_resume_keep_the_route(fakes):
     assert executor.remaining_instructions[-len(remaining) + 1 :] == remaining[1:]
     finish(fakes, executor, robot)
     assert executor.mode is ExecutorMode.FINISHED and executor.plans == 1
+
+
+def test_planned_cells_lead_with_the_robots_cell_until_it_is_cleaned(fakes):
+    grid = GridMap.from_text(fakes.TWO_ROOMS)
+    executor, robot = fakes.make_executor(grid)
+    executor.start()
+    seen = {"dirty": 0, "cleaned": 0}
+    for _ in range(30 * 20):
+        fakes.step(executor, robot)
+        if executor.mode is not ExecutorMode.COVERAGE:
+            break
+        here = executor.context.current_cell()
+        planned = executor.planned_cells()
+        if here in executor.cleaned:
+            seen["cleaned"] += 1
+            assert not planned or planned[0] != here
+        else:
+            seen["dirty"] += 1
+            assert planned[0] == here
+    assert seen["dirty"] > 0 and seen["cleaned"] > 0

@@ -373,7 +373,8 @@ def start_cable_recovery():
 
 def test_keep_clear_cells_follow_the_moved_cable():
     grid, ex, cable, bank, ctl = start_cable_recovery()
-    assert ctl.keep_clear_cells() == frozenset()
+    # While the recovery runs, the cable being pushed is kept clear of (caution speed).
+    assert ctl.keep_clear_cells() == cable.cells
     ex.error_tree_status = Status.SUCCESS
     ctl.tick(observe(2))
     assert ctl.keep_clear_cells() == cable.cells  # the bank's cells (the runtime refreshes them)
@@ -390,6 +391,14 @@ def test_keep_clear_cells_follow_the_moved_cable():
     # The start stays plannable when the robot stands on a keep-clear cell (a sweep ends there).
     route = plan_route((6, 4), moved.cells - {(6, 4)})
     assert not {i.cell for i in route} & (moved.cells - {(6, 4)})
+
+
+def test_a_failed_cable_recovery_leaves_nothing_to_keep_clear():
+    _, ex, _, _, ctl = start_cable_recovery()
+    ex.error_tree_status = Status.FAILURE
+    ctl.tick(observe(2))
+    assert ctl.pending_intervention is not None
+    assert ctl.keep_clear_cells() == frozenset()
 
 
 def test_a_succeeded_cable_recovery_stops_the_oracle_watching_it():
