@@ -270,7 +270,7 @@ function describe(event) {
     case "recovery_finished": return `recovery ${d.tree || ""} ${words(d.outcome || "finished")}`;
     case "tree_started": return `tree ${d.tree} started (${d.instructions} instructions)`;
     case "tree_finished": return `tree ${d.tree} ${String(d.status).toLowerCase()}`;
-    case "plan_made": return `route planned: ${d.moves} moves from ${JSON.stringify(d.start)}`;
+    case "plan_made": return `route ${d.source === "repaired" ? "repaired" : "planned"}: ${d.moves} moves from ${JSON.stringify(d.start)}`;
     case "anomaly_changed": return `anomaly ${d.anomaly} ${d.action}`;
     case "error_state_entered": return `error state: ${words(d.reason)}`;
     case "error_state_ended": return `coverage resumed${d.replan ? " with a new route" : ""}`;
