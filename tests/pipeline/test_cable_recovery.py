@@ -189,3 +189,27 @@ def test_robot_on_the_cable_cannot_plan():
     grid = figure_4_7_room()
     with pytest.raises(ResponseError, match="on the cable"):
         CableResponder().plan(_ctx(grid, FIG_CABLE, (18, 4)))
+
+
+DOORWAY_ROOMS = """
+##############
+#......#.....#
+#......#.....#
+#D...........#
+#............#
+#......#.....#
+##############
+"""
+
+
+def test_a_push_line_the_robot_cannot_reach_falls_back_to_one_it_can():
+    # A cable just beyond a doorway, the robot on the near side: the best push stands on the
+    # far side, which only the blocked doorway leads to; pushing from the doorway itself works.
+    grid = GridMap.from_text(DOORWAY_ROOMS)
+    cable = [(3, 8), (4, 8)]
+    cleaned = frozenset(grid.reachable_cells()) - {
+        (r, c) for r in range(1, 6) for c in range(8, 13)
+    }
+    plan = CableResponder().plan(_ctx(grid, cable, (3, 6), cleaned=cleaned))
+    assert plan.details["push"] == "right"
+    assert {tuple(c) for c in plan.details["line"]} == {(3, 7), (4, 7)}

@@ -174,6 +174,32 @@ def choose_push(
     then the robot's side of the cable). Raises ResponseError when the robot can stand on
     neither side.
     """
+    options = push_options(
+        grid,
+        cable_cells,
+        side,
+        cleaned=cleaned,
+        robot_cell=robot_cell,
+        blocked=blocked,
+        params=params,
+    )
+    if not options:
+        raise ResponseError(f"cannot stand beside the cable's side {list(side.cells)}")
+    return options[0]
+
+
+def push_options(
+    grid: GridMap,
+    cable_cells: Iterable[Cell],
+    side: CableSide,
+    *,
+    cleaned: Collection[Cell] = frozenset(),
+    robot_cell: Cell | None = None,
+    blocked: Collection[Cell] = frozenset(),
+    params: SweepPushParams | None = None,
+) -> list[PushPlan]:
+    """The push plans along the axis of `side` the robot can stand for, best first (the order
+    `choose_push` picks by); empty when it can stand on neither side."""
     params = params or SweepPushParams()
     cable = set(cable_cells)
     axis = 0 if side.face in (Move.UP, Move.DOWN) else 1
@@ -189,9 +215,8 @@ def choose_push(
         else:
             distance = min(abs(robot_cell[0] - c[0]) + abs(robot_cell[1] - c[1]) for c in plan.line)
         options.append(((plan.area, plan.target != "cleaned", distance), plan))
-    if not options:
-        raise ResponseError(f"cannot stand beside the cable's side {list(side.cells)}")
-    return min(options, key=lambda o: o[0])[1]
+    options.sort(key=lambda o: o[0])
+    return [plan for _, plan in options]
 
 
 def _push_option(
@@ -352,34 +377,35 @@ class CableResponder:
         if start in cable or not grid.is_reachable(start):
             raise ResponseError(f"the robot's cell {start} is on the cable or off the floor")
         hazards = set(ctx.hazard_cells) - cable
-        plan = None
+        keep_off = neighbourhood(cable) | hazards
+        # Steps A-C: the longest side first and its best push, falling back to the next push
+        # or side while the robot cannot get to the line (a cable across a doorway's far side
+        # can only be pushed from the doorway).
+        plan, routes, unreachable = None, [], []
         for side in accessible_sides(grid, cable, blocked=hazards):
-            try:
-                plan = choose_push(
-                    grid,
-                    cable,
-                    side,
-                    cleaned=ctx.cleaned,
-                    robot_cell=start,
-                    blocked=hazards,
-                    params=params,
-                )
+            for option in push_options(
+                grid,
+                cable,
+                side,
+                cleaned=ctx.cleaned,
+                robot_cell=start,
+                blocked=hazards,
+                params=params,
+            ):
+                routes = _routes_to_line(grid, start, option.line, cable, keep_off)
+                if routes:
+                    plan = option
+                    break
+                unreachable.append(list(option.line))
+            if plan is not None:
                 break
-            except ResponseError:
-                continue
         if plan is None:
+            if unreachable:
+                raise ResponseError(
+                    f"no route from {start} to an end of any push line {unreachable}"
+                )
             raise ResponseError(f"no accessible side to push the cable {sorted(cable)} from")
         # Step C: to the end of the line nearer the robot, a cell away from the cable if possible.
-        keep_off = neighbourhood(cable) | hazards
-        routes = []
-        for line in (plan.line, plan.line[::-1]):
-            try:
-                path = route(grid, start, line[0], blocked=cable, avoid=keep_off)
-            except ResponseError:
-                continue
-            routes.append((len(path), line, path))
-        if not routes:
-            raise ResponseError(f"no route from {start} to either end of {list(plan.line)}")
         _, line, to_start = min(routes, key=lambda r: r[0])
         sweep = sweep_push_instructions(grid, line, plan.push, plan.distance_m, params)
         if params.back_off_m > 0:
@@ -412,6 +438,20 @@ class CableResponder:
                 "return_cell": list(home),
             },
         )
+
+
+def _routes_to_line(
+    grid: GridMap, start: Cell, line: tuple[Cell, ...], cable: set[Cell], keep_off: set[Cell]
+) -> list[tuple[int, tuple[Cell, ...], list[Cell]]]:
+    """(length, line ordered from that end, route) to each end of `line` the robot can reach."""
+    routes = []
+    for ordered in (line, line[::-1]):
+        try:
+            path = route(grid, start, ordered[0], blocked=cable, avoid=keep_off)
+        except ResponseError:
+            continue
+        routes.append((len(path), ordered, path))
+    return routes
 
 
 def _nearest_free(grid: GridMap, cell: Cell, taken: set[Cell], tie_to: Cell) -> Cell:
