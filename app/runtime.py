@@ -339,9 +339,14 @@ class Run:
             if not future.set_running_or_notify_cancel():
                 continue
             try:
-                future.set_result(self._handlers[name](*args))
+                result = self._handlers[name](*args)
             except Exception as exc:  # the caller sees it through the future
                 future.set_exception(exc)
+                continue
+            # Whoever waits on the future reads the snapshot next: it must show the command's
+            # effect (an anomaly added, a pause) rather than the state of the tick before.
+            self._publish_snapshot()
+            future.set_result(result)
 
     # -- owner-thread operations -------------------------------------------------------------
 

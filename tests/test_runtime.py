@@ -158,3 +158,21 @@ def test_an_added_anomaly_is_in_the_next_snapshot(map_path):
         {"type": "cable", "cells": [[3, 8], [4, 8]]}]}))  # fmt: skip
     timed.tick()
     assert [a["type"] for a in timed.snapshot.anomalies] == ["cable"]
+
+
+def test_a_command_answered_is_already_in_the_snapshot(map_path):
+    # A reader that waits for a command's answer and then reads the snapshot (the API) must see
+    # the command's effect, not the snapshot of the tick before it.
+    r = Run(Scenario.from_dict({"map": map_path, "pipeline": False}))
+    r.start(speed=1.0)
+    try:
+        for _ in range(20):
+            sim_id = r.submit("add_anomaly", AnomalyEntry("cable", cells=((3, 8), (4, 8))))
+            sim_id = sim_id.result(timeout=10)
+            assert sim_id in [a["id"] for a in r.snapshot.anomalies]
+            r.submit("remove_anomaly", sim_id).result(timeout=10)
+            assert sim_id not in [a["id"] for a in r.snapshot.anomalies]
+        r.submit("pause").result(timeout=10)
+        assert r.snapshot.state is RunState.PAUSED
+    finally:
+        r.shutdown()

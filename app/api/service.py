@@ -68,10 +68,6 @@ class _Extras:
     recoveries: tuple[dict[str, Any], ...] = ()
     interventions: tuple[dict[str, Any], ...] = ()
     real_time_factor: float = 0.0
-    active_anomaly_ids: frozenset[int] = frozenset()
-    """Sim ids of the anomalies in the world when this copy was taken."""
-    taken_at: float = -math.inf
-    """perf_counter() when this copy was taken (the tap does not run while a run is paused)."""
 
 
 class _Tap:
@@ -116,9 +112,7 @@ class _Tap:
             cleaned = frozenset(run.cleaned)
         thresholds: list[tuple[tuple[float, float], tuple[float, float]]] = []
         cables: list[np.ndarray] = []
-        active_ids: set[int] = set()
         for active in run.sim.anomalies():
-            active_ids.add(int(active.id))
             if active.strip is not None:
                 thresholds.append(active.strip.endpoints())
             if active.vertices is not None:
@@ -134,8 +128,6 @@ class _Tap:
             recoveries=tuple(_as_dict(r) for r in run.recoveries),
             interventions=tuple(self._stamped(_as_dict(i)) for i in run.interventions),
             real_time_factor=self._rtf,
-            active_anomaly_ids=frozenset(active_ids),
-            taken_at=now,
         )
 
 
@@ -163,8 +155,6 @@ class _RunRecord:
     tree_shapes: dict[tuple[str, int], _TreeShape] = field(default_factory=dict)
     placed: dict[int, s.AnomalyPlaced] = field(default_factory=dict)
     placed_at: dict[int, float] = field(default_factory=dict)
-    placed_clock: dict[int, float] = field(default_factory=dict)
-    """perf_counter() at placement, to tell "not seen by the tap yet" from "gone"."""
     """What the API answered for each anomaly it placed, by sim id (cells, auto, when)."""
 
 
@@ -397,7 +387,6 @@ class RunService:
     def _remember(self, record: _RunRecord, placed: s.AnomalyPlaced) -> s.AnomalyPlaced:
         record.placed[placed.id] = placed
         record.placed_at[placed.id] = record.run.snapshot.sim_time
-        record.placed_clock[placed.id] = time.perf_counter()
         return placed
 
     def inject_detection(self, request: s.DetectionRequest) -> s.DetectionAccepted:
@@ -586,7 +575,7 @@ class RunService:
             speed=record.speed,
             real_time_factor=extras.real_time_factor,
             active_tree=snap.active_tree or "",
-            anomalies=_anomalies(snap.anomalies, record, extras),
+            anomalies=_anomalies(snap.anomalies, record),
             pending_interventions=[_intervention(i) for i in extras.interventions if not _acked(i)],
             recoveries=[_recovery(i, r) for i, r in enumerate(extras.recoveries)],
             cleaned=sorted(extras.cleaned),
@@ -723,28 +712,10 @@ def _placed(sim_id: int, kind: str, where: placement.Placement, auto: bool) -> s
     )
 
 
-def _anomalies(
-    summaries: tuple[dict[str, Any], ...], record: _RunRecord, extras: _Extras
-) -> list[s.AnomalyInfo]:
-    """The run's anomalies. Runtime refreshes its summary before it records a new anomaly's id,
-    so one the API placed can be missing from it; such an anomaly is listed while it is still
-    in the world (the tap saw it) or the tap has not looked since it was placed. One that is
-    gone (a flip ended by righting the robot, a cable taken away) is not listed."""
-    out = [_anomaly(a, record) for a in summaries]
-    listed = {a.id for a in out}
-    for sim_id, placed in record.placed.items():
-        unseen = record.placed_clock.get(sim_id, math.inf) >= extras.taken_at
-        if sim_id not in listed and (sim_id in extras.active_anomaly_ids or unseen):
-            out.append(
-                s.AnomalyInfo(
-                    id=sim_id,
-                    type=placed.type.value,
-                    cells=placed.cells,
-                    added_at=record.placed_at.get(sim_id, 0.0),
-                    auto_placed=placed.auto_placed,
-                )
-            )
-    return out
+def _anomalies(summaries: tuple[dict[str, Any], ...], record: _RunRecord) -> list[s.AnomalyInfo]:
+    """The run's anomalies, as its snapshot lists them (a command publishes a snapshot before
+    its answer, so one the API just placed is always there)."""
+    return [_anomaly(a, record) for a in summaries]
 
 
 def _anomaly(summary: dict[str, Any], record: _RunRecord) -> s.AnomalyInfo:
