@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from collections.abc import Collection, Iterable
 from dataclasses import dataclass
+from typing import Any
 
 from app.maps import Cell, GridMap
 from app.pipeline.instructions import Instruction, Move
@@ -158,31 +159,16 @@ def longest_side(grid: GridMap, cable_cells: Iterable[Cell], **kwargs) -> CableS
 
 
 def choose_push(
-    grid: GridMap,
-    cable_cells: Iterable[Cell],
-    side: CableSide,
-    *,
-    cleaned: Collection[Cell] = frozenset(),
-    robot_cell: Cell | None = None,
-    blocked: Collection[Cell] = frozenset(),
-    params: SweepPushParams | None = None,
+    grid: GridMap, cable_cells: Iterable[Cell], side: CableSide, **kwargs: Any
 ) -> PushPlan:
     """Step B: push across the cable along the axis of `side`, towards the nearer target.
 
     Both directions are scored by the free uncleaned cells between the cable and the first
     cleaned cell or wall, summed over the side's span; the smaller wins (ties: a cleaned target,
-    then the robot's side of the cable). Raises ResponseError when the robot can stand on
-    neither side.
+    then the robot's side of the cable). Keyword arguments are `push_options`'. Raises
+    ResponseError when the robot can stand on neither side.
     """
-    options = push_options(
-        grid,
-        cable_cells,
-        side,
-        cleaned=cleaned,
-        robot_cell=robot_cell,
-        blocked=blocked,
-        params=params,
-    )
+    options = push_options(grid, cable_cells, side, **kwargs)
     if not options:
         raise ResponseError(f"cannot stand beside the cable's side {list(side.cells)}")
     return options[0]
