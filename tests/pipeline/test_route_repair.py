@@ -175,3 +175,12 @@ def test_a_fresh_plan_no_dearer_than_the_repaired_route_is_kept(fakes):
     # which the repair cannot beat: a tie keeps the fresh plan.
     _, executor, _, plan, _ = recover_and_replan(fakes, greedy)
     assert plan.source == "planner" and executor.last_plan_source == "planner"
+
+
+def test_a_dirty_cell_passed_on_the_way_in_is_not_gone_back_for(grid):
+    # The old route made a spur from (1, 3) down to (2, 3) and back; the robot, off the route at
+    # (3, 3), passes (2, 3) on its way to (1, 3), so the repaired route drops the spur.
+    tail = [(1, 4), (1, 5), (1, 6), (2, 6), (3, 6), *row(4, 6, 1)]
+    walk = [(1, 3), (2, 3), (1, 3), *tail]
+    out = repair_route((3, 3), walk, set(walk), path_on(grid), reachable=grid.reachable)
+    assert out == [(3, 3), (2, 3), (1, 3), *tail]

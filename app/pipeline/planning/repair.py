@@ -6,7 +6,8 @@ dirty is one way to go on; it was measured to be *longer* than the rest of the o
 half the time (the old route was planned as one tour from the dock, a fresh one starts on the
 far side of a door). The repaired route is the other candidate the replanner scores:
 
-1. walk the remaining route and keep, in order, the first visit of every cell still to clean;
+1. walk the remaining route and keep, in order, the first visit of every cell still to clean
+   (a visit the repaired route has already passed on a shortest path is dropped);
 2. reach the first of them from where the robot stands by a shortest path;
 3. between two kept visits, keep the old stretch unless a shortest path is strictly shorter or
    the stretch runs over a cell to keep off (a pushed cable); then take the shortest path;
@@ -90,9 +91,14 @@ def repair_route(
             kept.append(i)
             seen.add(cell)
     out = [here]
-    anchors = [*kept, len(walk) - 1] if not kept or kept[-1] != len(walk) - 1 else kept
+    covered = {here}
+    last = len(walk) - 1
+    anchors = [*kept, last] if not kept or kept[-1] != last else kept
     prev: int | None = None
     for j in anchors:
+        if j != last and walk[j] in covered:
+            continue  # a shortest path taken earlier passed it already
+        start = len(out)
         if prev is None:
             _extend(out, path_to(here, walk[j]))
         else:
@@ -102,6 +108,7 @@ def repair_route(
                 if len(short) < len(stretch) or any(c in avoid for c in stretch[1:]):
                     stretch = short
             _extend(out, stretch)
+        covered.update(out[start:])
         prev = j
     missing = to_clean - seen - {here}
     if missing:
