@@ -95,8 +95,20 @@ def next_doorway(
     grid: GridMap, doorways: Sequence[Doorway], route: Sequence[Cell], *, min_ahead: int = 2
 ) -> Placement:
     """The first doorway the remaining `route` (robot's cell first) enters `min_ahead` or more
-    cells ahead; raises InvalidInput (field "type") when the route crosses none."""
-    usable = [d for d in doorways if grid.dock not in d.cells]
+    cells ahead; raises InvalidInput (field "type") when the route crosses none.
+
+    A doorway next to one of the route's first `min_ahead` cells is skipped even when the route
+    comes back to it later (a coverage route sweeps a two-cell door lane by lane): its threshold
+    would lie under the robot.
+    """
+    near = route[:min_ahead]
+
+    def touches_robot(door: Doorway) -> bool:
+        return any(
+            abs(a[0] - b[0]) <= 1 and abs(a[1] - b[1]) <= 1 for a in door.cells for b in near
+        )
+
+    usable = [d for d in doorways if grid.dock not in d.cells and not touches_robot(d)]
     for i, cell in enumerate(route):
         if i < min_ahead:
             continue

@@ -131,14 +131,15 @@ class _Tap:
         )
 
 
-def _route_ahead(run: Run) -> tuple[Cell, ...]:
-    """The robot's cell, then the targets of the coming instructions (owner thread only)."""
+def _route_ahead(run: Run, limit: int | None = s.ROUTE_AHEAD_CELLS) -> tuple[Cell, ...]:
+    """The robot's cell, then the targets of the coming instructions, at most `limit` cells
+    (None: the whole remaining route). Owner thread only."""
     pose = run.sim.true_pose()
     cells: list[Cell] = [run.grid.world_to_cell(pose.x, pose.y)]
-    for instruction in run.executor.remaining_instructions[: s.ROUTE_AHEAD_CELLS]:
+    for instruction in run.executor.remaining_instructions[:limit]:
         if instruction.cell is not None and tuple(instruction.cell) != cells[-1]:
             cells.append((int(instruction.cell[0]), int(instruction.cell[1])))
-    return tuple(cells[: s.ROUTE_AHEAD_CELLS])
+    return tuple(cells[:limit])
 
 
 @dataclass
@@ -619,12 +620,13 @@ def _place_on_route_command(run: Run, service: RunService) -> Callable[[str], s.
 
     def place(kind: str) -> s.AnomalyPlaced:
         grid, doorways = service._grid(run.scenario.map)
-        route = _route_ahead(run)
         if kind == "doorway":
+            route = _route_ahead(run, limit=None)  # the next doorway, however far along
             where = placement.next_doorway(grid, doorways, route)
             door_cell = next(c for c in route if c in where.cells)
             entry = AnomalyEntry("doorway", (door_cell,))
         else:
+            route = _route_ahead(run)
             where = placement.cable_ahead(grid, route, robot_cell=route[0])
             entry = AnomalyEntry("cable", where.cells)
         try:

@@ -87,6 +87,21 @@ def test_next_doorway_is_the_first_doorway_on_the_route():
     assert err.value.field == "type"
 
 
+def test_next_doorway_skips_the_doorway_the_robot_is_in():
+    grid = GridMap.from_text(
+        "\n".join(["#############", "#.....#.....#", "#D..........#", "#............#"[:13],
+                   "#.....#.....#", "#############"])
+    )  # fmt: skip
+    doors = find_doorways(grid)
+    (door,) = doors
+    assert set(door.cells) == {(2, 6), (3, 6)}
+    # Crossing the door in its upper lane, the route comes back through the lower lane later,
+    # and on through no other door: nothing to place (the threshold would lie under the robot).
+    route = [(2, 6), (2, 7), (2, 8), (3, 8), (3, 7), (3, 6), (3, 5)]
+    with pytest.raises(InvalidInput):
+        next_doorway(grid, doors, route)
+
+
 def test_cable_ahead_lies_across_a_straight_stretch():
     route = [(1, 1), (1, 2), (1, 3), (1, 4), (1, 5), (2, 5), (3, 5), (4, 5), (5, 5)]
     placed = cable_ahead(ROOMS, route, robot_cell=(1, 1))
