@@ -198,14 +198,19 @@ class Executor:
         if not old:
             return fresh
         path_to = self.context.path_to
-        walk = instruction_cells(old, path_to)
-        if not walk:
-            return fresh
         avoid = frozenset(self.keep_clear()) & cleaned if self.keep_clear is not None else ()
-        to_clean = target_cells(self.grid, cleaned)
-        repaired = repair_route(
-            start, walk, to_clean, path_to, reachable=self.grid.reachable, avoid=avoid
-        )
+        try:
+            walk = instruction_cells(old, path_to)
+            if not walk:
+                return fresh
+            to_clean = target_cells(self.grid, cleaned)
+            repaired = repair_route(
+                start, walk, to_clean, path_to, reachable=self.grid.reachable, avoid=avoid
+            )
+        except ValueError:
+            # The old route cannot be walked from here any more (a path finder found no way):
+            # the fresh plan, which is complete on its own, is the only candidate.
+            return fresh
         fresh_cells = [start, *(ins.cell for ins in fresh if ins.cell is not None)]
         if route_cost(repaired) < route_cost(fresh_cells):
             self.last_plan_source = "repaired"

@@ -8,7 +8,7 @@ import pytest
 from app.maps import GridMap
 from app.pipeline.events import EventBus
 from app.pipeline.executor import Executor, ExecutorMode
-from app.pipeline.instructions import moves_to_instructions
+from app.pipeline.instructions import Instruction, moves_to_instructions
 from app.pipeline.kinematic import KinematicRobot
 from app.pipeline.planner import moves_of, shortest_path
 from app.pipeline.planning.repair import TURN_COST_MOVES, repair_route, route_cost
@@ -138,7 +138,7 @@ def wandering_replans(fakes, grid):
     return plan
 
 
-def recover_and_replan(fakes, planner):
+def recover_and_replan(fakes, planner, *, before_replan=None):
     grid = GridMap.from_text(fakes.TWO_ROOMS)
     robot = KinematicRobot(grid)
     bus = EventBus()
@@ -149,6 +149,8 @@ def recover_and_replan(fakes, planner):
     executor.start()
     fakes.step(executor, robot, 20 * 20)
     executor.enter_error_state("test")
+    if before_replan is not None:
+        before_replan(executor)
     executor.end_error_state(replan=True)
     fakes.step(executor, robot)
     plans = [e for e in events if e.kind == "plan_made"]
@@ -184,3 +186,33 @@ def test_a_dirty_cell_passed_on_the_way_in_is_not_gone_back_for(grid):
     walk = [(1, 3), (2, 3), (1, 3), *tail]
     out = repair_route((3, 3), walk, set(walk), path_on(grid), reachable=grid.reachable)
     assert out == [(3, 3), (2, 3), (1, 3), *tail]
+
+
+def test_an_old_route_that_cannot_be_walked_leaves_the_fresh_plan(fakes):
+    unreachable = (6, 10)
+
+    def first_plan_ends_with_a_go_to(fakes, grid):
+        def plan(start, cleaned):
+            base = fakes.greedy_plan(grid, start, cleaned)
+            first = not plan.made
+            plan.made.append(base)
+            return [*base, Instruction.go_to(unreachable)] if first else base
+
+        plan.made = []
+        return plan
+
+    def no_path_there(executor):
+        path_to = executor.context.path_to
+
+        def guarded(a, b):
+            if b == unreachable:
+                raise ValueError(f"no path from {a} to {b}")
+            return path_to(a, b)
+
+        executor.context.path_to = guarded
+
+    _, executor, _, plan, planner = recover_and_replan(
+        fakes, first_plan_ends_with_a_go_to, before_replan=no_path_there
+    )
+    assert plan.source == "planner"
+    assert executor.instructions == planner.made[-1]
