@@ -1,13 +1,16 @@
 """Benchmark the recovery pipeline in MuJoCo on the bundled maps: does every failure recover?
 
-For each bundled map, pipeline on, each with replanning and without: a flip (at 30 s), door
-thresholds across every doorway, a 6-cell cable across open floor on the route (bench/run.py's
-placement), and all three together. Prints success, coverage, docked, sim time, recoveries,
-interventions and the worst detection-to-response latency.
+For each bundled map, pipeline on: a baseline with no anomaly (`none`), then each with
+replanning and without: a flip (at 30 s), door thresholds across every doorway, a 6-cell cable
+across open floor on the route (bench/run.py's placement), and all three together. Prints
+success, coverage, docked, sim time, recoveries, interventions, the worst detection-to-response
+latency, and the overhead over the baseline in total and per recovery (the dissertation's
+Tables 6.2-6.4 measure the same: 14.33 s per doorway met without replanning).
 
     python bench/recovery.py [--json] [--maps NAME ...] [--cases NAME ...] [--jobs N]
 
---json makes the last stdout line {"results": [{"map", "case", "replan", "success", ...}, ...]}.
+--json makes the last stdout line {"results": [{"map", "case", "replan", "success", ...,
+"overhead_s", "overhead_per_recovery_s"}, ...]}.
 Targets (issue [4]): every run success with coverage 1.0, docked; with replanning the doorway and
 cable runs take less sim time than without.
 """
@@ -30,7 +33,9 @@ from app.maps import bundled_map_names, find_doorways, load_map  # noqa: E402
 from app.runtime import Run  # noqa: E402
 from app.scenario import Scenario  # noqa: E402
 
-CASES = ("flip", "doorways", "cable", "all")
+CASES = ("none", "flip", "doorways", "cable", "all")
+"""`none` is the baseline (no anomaly, pipeline on, run once per map): the other cases' overhead
+is their sim time minus its."""
 
 
 def anomalies_for(name: str, case: str) -> list[dict]:
@@ -38,7 +43,14 @@ def anomalies_for(name: str, case: str) -> list[dict]:
     flip = [{"type": "flip", "at_s": 30}]
     doors = [{"type": "doorway", "cell": list(d.cells[0])} for d in find_doorways(grid)]
     cable = [{"type": "cable", "cells": open_floor_cable(grid)}]
-    return {"flip": flip, "doorways": doors, "cable": cable, "all": flip + doors + cable}[case]
+    cases = {
+        "none": [],
+        "flip": flip,
+        "doorways": doors,
+        "cable": cable,
+        "all": flip + doors + cable,
+    }
+    return cases[case]
 
 
 def bench_one(job: tuple[str, str, bool]) -> dict:
@@ -80,35 +92,65 @@ def main() -> int:
         (name, case, replan)
         for name in (args.maps or bundled_map_names())
         for case in args.cases
-        for replan in (True, False)
+        for replan in ((True,) if case == "none" else (True, False))
     ]
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         rows = list(pool.map(bench_one, jobs))
+    add_overheads(rows)
     print(
         f"{'map':14s} {'case':9s} {'replan':6s} {'ok':>3s} {'cov':>6s} {'state':>7s} "
-        f"{'sim s':>7s} {'wall s':>6s} {'rec':>4s} {'int':>4s} {'lat':>4s}  failure"
+        f"{'sim s':>7s} {'wall s':>6s} {'rec':>5s} {'int':>3s} {'lat':>3s} {'over s':>6s} "
+        f"{'s/rec':>5s}  failure"
     )
     for row in rows:
         lat = "-" if row["max_latency_ticks"] is None else str(row["max_latency_ticks"])
+        replan = "-" if row["case"] == "none" else ("yes" if row["replan"] else "no")
         print(
-            f"{row['map']:14s} {row['case']:9s} {'yes' if row['replan'] else 'no':6s} "
+            f"{row['map']:14s} {row['case']:9s} {replan:6s} "
             f"{'y' if row['success'] else 'n':>3s} {row['coverage']:6.3f} {row['state']:>7s} "
             f"{row['sim_time_s']:7.1f} {row['wall_time_s']:6.1f} "
-            f"{row['recoveries_succeeded']}/{row['recoveries']:<2d} {row['interventions']:4d} "
-            f"{lat:>4s}  {row['failure_reason']}"
+            f"{row['recoveries_succeeded']:>2d}/{row['recoveries']:<2d} {row['interventions']:3d} "
+            f"{lat:>3s} {_fmt(row['overhead_s'], 6)} {_fmt(row['overhead_per_recovery_s'], 5)}  "
+            f"{row['failure_reason']}"
         )
     by_key = {(r["map"], r["case"], r["replan"]): r for r in rows}
     for (name, case, replan), row in by_key.items():
         other = by_key.get((name, case, False))
         if replan and other is not None and case in ("doorways", "cable"):
             faster = row["sim_time_s"] < other["sim_time_s"]
+            per = ""
+            if row["overhead_per_recovery_s"] is not None and other["overhead_per_recovery_s"]:
+                per = (
+                    f"; overhead per recovery {row['overhead_per_recovery_s']:.1f} s vs "
+                    f"{other['overhead_per_recovery_s']:.1f} s"
+                )
             print(
                 f"{name} {case}: replan {row['sim_time_s']:.1f} s vs no replan "
-                f"{other['sim_time_s']:.1f} s -> {'faster' if faster else 'NOT faster'}"
+                f"{other['sim_time_s']:.1f} s -> {'faster' if faster else 'NOT faster'}{per}"
             )
     if args.json:
         print(json.dumps({"results": rows}))
     return 0
+
+
+def add_overheads(rows: list[dict]) -> None:
+    """Give each successful row `overhead_s` (its sim time minus its map's `none` run) and
+    `overhead_per_recovery_s` (that over its recoveries); None where there is no baseline, the
+    run failed, or it made no recovery."""
+    baseline = {r["map"]: r for r in rows if r["case"] == "none" and r["success"]}
+    for row in rows:
+        base = baseline.get(row["map"])
+        over = None
+        if base is not None and row["success"] and row["case"] != "none":
+            over = round(row["sim_time_s"] - base["sim_time_s"], 2)
+        row["overhead_s"] = over
+        row["overhead_per_recovery_s"] = (
+            round(over / row["recoveries"], 2) if over is not None and row["recoveries"] else None
+        )
+
+
+def _fmt(value: float | None, width: int) -> str:
+    return f"{'-':>{width}s}" if value is None else f"{value:{width}.1f}"
 
 
 if __name__ == "__main__":

@@ -190,32 +190,17 @@ class Executor:
 
     def _plan_route(self, start: Cell, cleaned: frozenset[Cell]) -> list[Instruction]:
         """The coverage plan from `start`: the planner's, or after a recovery (replanning) the
-        cheaper by `route_cost` of a fresh plan and the old route repaired (`repair_route`: the
-        remaining instructions with the stretches the recovery cleaned cut short)."""
+        cheaper of a fresh plan and the old route repaired (`choose_replan`)."""
         fresh = self._planner(start, cleaned)
         old, self._resume_route_after = self._resume_route_after, None
         self.last_plan_source = "planner"
         if not old:
             return fresh
-        path_to = self.context.path_to
         avoid = frozenset(self.keep_clear()) & cleaned if self.keep_clear is not None else ()
-        try:
-            walk = instruction_cells(old, path_to)
-            if not walk:
-                return fresh
-            to_clean = target_cells(self.grid, cleaned)
-            repaired = repair_route(
-                start, walk, to_clean, path_to, reachable=self.grid.reachable, avoid=avoid
-            )
-        except ValueError:
-            # The old route cannot be walked from here any more (a path finder found no way):
-            # the fresh plan, which is complete on its own, is the only candidate.
-            return fresh
-        fresh_cells = [start, *(ins.cell for ins in fresh if ins.cell is not None)]
-        if route_cost(repaired) < route_cost(fresh_cells):
-            self.last_plan_source = "repaired"
-            return moves_to_instructions(start, moves_of(repaired))
-        return fresh
+        route, self.last_plan_source = choose_replan(
+            start, fresh, old, self.grid, cleaned, self.context.path_to, avoid=avoid
+        )
+        return route
 
     # -- state ----------------------------------------------------------------------------
 
@@ -574,6 +559,43 @@ def reroute_around(
             out.append(ins)
             at = None
     return out
+
+
+def choose_replan(
+    start: Cell,
+    fresh: list[Instruction],
+    old: list[Instruction],
+    grid: GridMap,
+    cleaned: Collection[Cell],
+    path_to: Callable[[Cell, Cell], list[Cell]],
+    *,
+    avoid: Collection[Cell] = (),
+) -> tuple[list[Instruction], str]:
+    """The route to drive after a recovery, and where it came from ("planner" or "repaired").
+
+    `fresh` is the planner's new plan from `start`; `old` the instructions left of the route
+    the recovery interrupted, repaired by `repair_route` (cleaned stretches cut short, `avoid`
+    cells routed around). The cheaper by `route_cost` wins; a tie keeps the fresh plan (ties
+    come after a flip, where the robot is set down on its route; measured both ways on
+    bench/recovery.py, keeping the old route on a tie was slower overall: custom_house
+    doorways 659 s against 650 s, all three 859 s against 838 s). An old route that cannot be
+    walked any more (a path finder found no way) leaves the fresh plan, which is complete on
+    its own.
+    """
+    try:
+        walk = instruction_cells(old, path_to)
+        if not walk:
+            return fresh, "planner"
+        to_clean = target_cells(grid, cleaned)
+        repaired = repair_route(
+            start, walk, to_clean, path_to, reachable=grid.reachable, avoid=avoid
+        )
+    except ValueError:
+        return fresh, "planner"
+    fresh_cells = instruction_cells([Instruction.go_to(start), *fresh], path_to)
+    if route_cost(repaired) < route_cost(fresh_cells):
+        return moves_to_instructions(start, moves_of(repaired)), "repaired"
+    return fresh, "planner"
 
 
 def instruction_cells(

@@ -7,7 +7,7 @@ import pytest
 
 from app.maps import GridMap
 from app.pipeline.events import EventBus
-from app.pipeline.executor import Executor, ExecutorMode
+from app.pipeline.executor import Executor, ExecutorMode, choose_replan
 from app.pipeline.instructions import Instruction, moves_to_instructions
 from app.pipeline.kinematic import KinematicRobot
 from app.pipeline.planner import moves_of, shortest_path
@@ -169,7 +169,7 @@ def test_after_a_recovery_a_repaired_route_cheaper_than_the_fresh_plan_is_driven
     assert executor.cleaned == set(grid.reachable_cells())
 
 
-def test_a_fresh_plan_no_dearer_than_the_repaired_route_is_kept(fakes):
+def test_a_fresh_plan_that_costs_the_same_is_kept(fakes):
     def greedy(fakes, grid):
         return lambda start, cleaned: fakes.greedy_plan(grid, start, cleaned)
 
@@ -179,13 +179,29 @@ def test_a_fresh_plan_no_dearer_than_the_repaired_route_is_kept(fakes):
     assert plan.source == "planner" and executor.last_plan_source == "planner"
 
 
-def test_a_dirty_cell_passed_on_the_way_in_is_not_gone_back_for(grid):
-    # The old route made a spur from (1, 3) down to (2, 3) and back; the robot, off the route at
-    # (3, 3), passes (2, 3) on its way to (1, 3), so the repaired route drops the spur.
-    tail = [(1, 4), (1, 5), (1, 6), (2, 6), (3, 6), *row(4, 6, 1)]
-    walk = [(1, 3), (2, 3), (1, 3), *tail]
-    out = repair_route((3, 3), walk, set(walk), path_on(grid), reachable=grid.reachable)
-    assert out == [(3, 3), (2, 3), (1, 3), *tail]
+def steps(start, cells):
+    return moves_to_instructions(start, moves_of([start, *cells]))
+
+
+def test_choose_replan_takes_the_cheaper_and_on_a_tie_the_fresh_plan(grid):
+    path_to = path_on(grid)
+    to_dock = [(3, 1), (4, 1)]
+    # Rows 1-2 are left to clean. The old route snakes them column by column (many turns) and
+    # comes back along row 2: every stretch is as short as a shortest path, so the repair
+    # keeps it, and the fresh row-by-row plan is cheaper.
+    columns = [(1, 2), (2, 2), (2, 3), (1, 3), (1, 4), (2, 4), (2, 5), (1, 5), (1, 6), (2, 6)]
+    old_cells = [*columns, *row(2, 5, 1), *to_dock]
+    fresh_cells = [*row(1, 2, 6), *row(2, 6, 1), *to_dock]
+    cleaned = set(grid.reachable_cells()) - set(fresh_cells)
+    old, fresh = steps((1, 1), old_cells), steps((1, 1), fresh_cells)
+    route, source = choose_replan((1, 1), fresh, old, grid, cleaned, path_to)
+    assert source == "planner" and route == fresh
+    # The other way round the repaired old route wins; the same route both ways is a tie,
+    # which keeps the fresh plan.
+    route, source = choose_replan((1, 1), old, fresh, grid, cleaned, path_to)
+    assert source == "repaired" and [i.cell for i in route] == fresh_cells
+    route, source = choose_replan((1, 1), old, old, grid, cleaned, path_to)
+    assert source == "planner" and route == old
 
 
 def test_an_old_route_that_cannot_be_walked_leaves_the_fresh_plan(fakes):
