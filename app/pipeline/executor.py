@@ -196,10 +196,10 @@ class Executor:
         self.last_plan_source = "planner"
         if not old:
             return fresh
-        avoid = frozenset(self.keep_clear()) & cleaned if self.keep_clear is not None else ()
         route, self.last_plan_source = choose_replan(
-            start, fresh, old, self.grid, cleaned, self.context.path_to, avoid=avoid
-        )
+            start, fresh, old, self.grid, cleaned, self.context.path_to,
+            avoid=self._cleaned_keep_clear(cleaned),
+        )  # fmt: skip
         return route
 
     # -- state ----------------------------------------------------------------------------
@@ -495,9 +495,7 @@ class Executor:
             ):
                 remaining = remaining[1:]
         here = self.context.current_cell()
-        # Keep-clear cells not yet cleaned stay on the route: they are driven at CAUTION_SPEED.
-        avoid = frozenset(self.keep_clear()) if self.keep_clear is not None else frozenset()
-        avoid = avoid & self.cleaned
+        avoid = self._cleaned_keep_clear(self.cleaned)
         if avoid:
             remaining = reroute_around(here, remaining, avoid)
         elif remaining:
@@ -508,6 +506,13 @@ class Executor:
                 if here not in (start, nxt.cell):
                     remaining = [Instruction.go_to(nxt.cell), *remaining[1:]]
         self._load(self._coverage_bb, remaining)
+
+    def _cleaned_keep_clear(self, cleaned: Collection[Cell]) -> frozenset[Cell]:
+        """The keep-clear cells a resumed or repaired route must keep off: the cleaned ones.
+        Keep-clear cells not yet cleaned stay on the route, driven at CAUTION_SPEED."""
+        if self.keep_clear is None:
+            return frozenset()
+        return frozenset(self.keep_clear()) & frozenset(cleaned)
 
     @staticmethod
     def _load(bb: py_trees.blackboard.Client, instructions: list[Instruction]) -> None:

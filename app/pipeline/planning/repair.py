@@ -26,6 +26,8 @@ from collections.abc import Callable, Collection, Iterable
 
 import numpy as np
 
+from app.pipeline.planner import MOVE_DELTAS, count_turns, moves_of
+
 Cell = tuple[int, int]
 PathFn = Callable[[Cell, Cell], list[Cell]]
 
@@ -35,25 +37,13 @@ TURN_COST_MOVES = 0.5
 moves at the 0.30 m/s cruise over 0.35 m cells; the other 72 s over 132 turns is 0.55 s a turn,
 about half of a move's 1.17 s."""
 
-_DELTAS = ((-1, 0), (0, 1), (1, 0), (0, -1))
-
 
 def route_cost(cells: list[Cell]) -> float:
     """Estimated drive time of a cell path, in moves: moves plus TURN_COST_MOVES per 90-degree
-    turn (a reversal counts as two). Raises ValueError if two consecutive cells are not
-    4-adjacent."""
-    moves = 0
-    turns = 0
-    prev: Cell | None = None
-    for (r0, c0), (r1, c1) in zip(cells, cells[1:], strict=False):
-        step = (r1 - r0, c1 - c0)
-        if abs(step[0]) + abs(step[1]) != 1:
-            raise ValueError(f"cells {(r0, c0)} and {(r1, c1)} are not 4-adjacent")
-        moves += 1
-        if prev is not None and step != prev:
-            turns += 2 if step == (-prev[0], -prev[1]) else 1
-        prev = step
-    return moves + TURN_COST_MOVES * turns
+    turn (a reversal counts as two; `count_turns`). Raises ValueError if two consecutive cells
+    are not 4-adjacent."""
+    moves = moves_of(cells)
+    return len(moves) + TURN_COST_MOVES * count_turns(moves)
 
 
 def repair_route(
@@ -148,7 +138,7 @@ def _bfs(reachable: np.ndarray, source: Cell) -> dict[Cell, int]:
     while queue:
         r, c = queue.popleft()
         d = dist[(r, c)] + 1
-        for dr, dc in _DELTAS:
+        for dr, dc in MOVE_DELTAS.values():
             n = (r + dr, c + dc)
             if 0 <= n[0] < rows and 0 <= n[1] < cols and reachable[n] and n not in dist:
                 dist[n] = d
