@@ -155,8 +155,9 @@ class _RunRecord:
     stopped: bool = False
     tree_shapes: dict[tuple[str, int], _TreeShape] = field(default_factory=dict)
     placed: dict[int, s.AnomalyPlaced] = field(default_factory=dict)
+    """What the API answered for each anomaly it placed, by sim id (cells, auto)."""
     placed_at: dict[int, float] = field(default_factory=dict)
-    """What the API answered for each anomaly it placed, by sim id (cells, auto, when)."""
+    """Sim time at which the API placed each anomaly, by sim id."""
 
 
 class RunService:

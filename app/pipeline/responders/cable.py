@@ -367,24 +367,21 @@ class CableResponder:
         # Steps A-C: the longest side first and its best push, falling back to the next push
         # or side while the robot cannot get to the line (a cable across a doorway's far side
         # can only be pushed from the doorway).
-        plan, routes, unreachable = None, [], []
-        for side in accessible_sides(grid, cable, blocked=hazards):
+        options = (
+            option
+            for side in accessible_sides(grid, cable, blocked=hazards)
             for option in push_options(
-                grid,
-                cable,
-                side,
-                cleaned=ctx.cleaned,
-                robot_cell=start,
-                blocked=hazards,
+                grid, cable, side, cleaned=ctx.cleaned, robot_cell=start, blocked=hazards,
                 params=params,
-            ):
-                routes = _routes_to_line(grid, start, option.line, cable, keep_off)
-                if routes:
-                    plan = option
-                    break
-                unreachable.append(list(option.line))
-            if plan is not None:
+            )
+        )  # fmt: skip
+        plan, routes, unreachable = None, [], []
+        for option in options:
+            routes = _routes_to_line(grid, start, option.line, cable, keep_off)
+            if routes:
+                plan = option
                 break
+            unreachable.append(list(option.line))
         if plan is None:
             if unreachable:
                 raise ResponseError(
