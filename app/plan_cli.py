@@ -8,7 +8,13 @@ import sys
 from pathlib import Path
 
 from app.maps import GridMap, MapError, bundled_map_names, load_map
-from app.pipeline.planner import DEFAULT_PLANNER, PLANNERS, CoveragePlan, coverage, overlap
+from app.pipeline.planning.coverage import (
+    DEFAULT_PLANNER,
+    PLANNERS,
+    CoveragePlan,
+    coverage,
+    overlap,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -63,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     except MapError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    from app.pipeline.planner import plan_coverage
+    from app.pipeline.planning.coverage import plan_coverage
 
     plan = plan_coverage(grid, grid.dock, planner=args.planner)
     summary = plan_summary(grid, plan)

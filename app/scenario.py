@@ -191,7 +191,7 @@ def check_against_map(scenario: Scenario, grid: GridMap, *, source: str = "scena
             field_name = "cell" if entry.type == "doorway" else "cells"
             raise ScenarioError(f"{where}.{field_name}: {exc}") from None
     if scenario.planner is not None:
-        from app.pipeline.planner import PLANNERS
+        from app.pipeline.planning.coverage import PLANNERS
 
         if scenario.planner not in PLANNERS:
             raise ScenarioError(

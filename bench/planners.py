@@ -22,7 +22,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from app.maps import GridMap, bundled_map_names, load_map  # noqa: E402
-from app.pipeline.planner import PLANNERS, overlap, plan_coverage  # noqa: E402
+from app.pipeline.planning.coverage import PLANNERS, overlap, plan_coverage  # noqa: E402
 
 MAPS_SOURCE = REPO / ".." / "shared" / "maps-source"
 REFERENCE_MAPS = {

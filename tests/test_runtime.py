@@ -11,8 +11,8 @@ import json
 import pytest
 
 from app import run_cli
-from app.pipeline.observer import FailureReason
 from app.runtime import Run, RunState
+from app.runtime.referee import FailureReason
 from app.scenario import AnomalyEntry, Scenario
 
 TWO_ROOMS = """

@@ -684,7 +684,7 @@ def _map_info(grid: GridMap, doorways: list[Doorway], *, source: str) -> s.MapIn
 
 
 def _read_fmea(settings: Settings) -> list[s.FmeaRow]:
-    from app.pipeline.fmea import FmeaError, FmeaTable
+    from app.pipeline.recovery.fmea import FmeaError, FmeaTable
 
     try:
         data = json.loads(settings.fmea_path.read_text())

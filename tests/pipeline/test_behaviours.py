@@ -8,8 +8,8 @@ import py_trees
 from py_trees.common import Status
 
 from app.maps import GridMap
-from app.pipeline import blackboard as keys
-from app.pipeline.behaviours import (
+from app.pipeline.behaviour import blackboard as keys
+from app.pipeline.behaviour.behaviours import (
     BEHAVIOURS,
     BehaviourContext,
     CancelGoal,
@@ -22,9 +22,9 @@ from app.pipeline.behaviours import (
     PlanRoute,
     ProcessRoute,
 )
-from app.pipeline.instructions import Instruction, InstructionKind, Move
+from app.pipeline.behaviour.instructions import Instruction, InstructionKind, Move
+from app.pipeline.control.follower import MotionController
 from app.pipeline.kinematic import KinematicRobot
-from app.pipeline.motion import MotionController
 from app.pipeline.robot_io import Pose2D
 
 NS = "/test_behaviours"

@@ -7,11 +7,11 @@ import math
 import pytest
 
 from app.maps import GridMap
-from app.pipeline.detectors import Cause, Detection
-from app.pipeline.fmea import Solution, SolutionKind
-from app.pipeline.instructions import InstructionKind, Move
-from app.pipeline.responders.base import ResponseContext, ResponseError, trace
-from app.pipeline.responders.cable import (
+from app.pipeline.behaviour.instructions import InstructionKind, Move
+from app.pipeline.detection.detectors import Cause, Detection
+from app.pipeline.recovery.fmea import Solution, SolutionKind
+from app.pipeline.recovery.responders.base import ResponseContext, ResponseError, trace
+from app.pipeline.recovery.responders.cable import (
     CableResponder,
     SweepPushParams,
     accessible_sides,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from app.maps import GridMap
-from app.pipeline.detectors import (
+from app.pipeline.detection.detectors import (
     Cause,
     DetectionSource,
     DetectorBank,

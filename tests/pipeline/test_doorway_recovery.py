@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from app.maps import GridMap, find_doorways, load_map, tile_free
-from app.pipeline.detectors import Cause, Detection
-from app.pipeline.fmea import Solution, SolutionKind
-from app.pipeline.instructions import InstructionKind, Move
-from app.pipeline.responders.base import ResponseContext, ResponseError
-from app.pipeline.responders.doorway import (
+from app.pipeline.behaviour.instructions import InstructionKind, Move
+from app.pipeline.detection.detectors import Cause, Detection
+from app.pipeline.recovery.fmea import Solution, SolutionKind
+from app.pipeline.recovery.responders.base import ResponseContext, ResponseError
+from app.pipeline.recovery.responders.doorway import (
     DoorwayResponder,
     choose_doorway,
     crossing_instructions,

@@ -6,11 +6,11 @@ import py_trees
 from py_trees.common import Status
 
 from app.maps import GridMap
-from app.pipeline.behaviours import MoveForward
+from app.pipeline.behaviour.behaviours import MoveForward
+from app.pipeline.behaviour.executor import ExecutorMode
+from app.pipeline.behaviour.instructions import Instruction
+from app.pipeline.behaviour.trees import TREES, TreeSpec, create_run_instructions_tree
 from app.pipeline.events import EventBus
-from app.pipeline.executor import ExecutorMode
-from app.pipeline.instructions import Instruction
-from app.pipeline.trees import TREES, TreeSpec, create_run_instructions_tree
 
 
 def back_off_tree(spec: TreeSpec) -> py_trees.behaviour.Behaviour:

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from app.pipeline.detectors import Cause
-from app.pipeline.fmea import (
+from app.pipeline.behaviour.recovery_trees import known_tree_names
+from app.pipeline.detection.detectors import Cause
+from app.pipeline.recovery.fmea import (
     FmeaError,
     FmeaTable,
     SeverityKind,
@@ -17,7 +18,6 @@ from app.pipeline.fmea import (
     SolutionKind,
     load_fmea,
 )
-from app.pipeline.recovery_trees import known_tree_names
 
 FMEA_JSON = Path(__file__).resolve().parents[2] / "fmea.json"
 TREES = known_tree_names()

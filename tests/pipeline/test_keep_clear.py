@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 from app.maps import GridMap
-from app.pipeline.executor import CAUTION_SPEED, ExecutorMode, reroute_around
-from app.pipeline.instructions import Instruction, InstructionKind, Move, moves_to_instructions
+from app.pipeline.behaviour.executor import CAUTION_SPEED, ExecutorMode, reroute_around
+from app.pipeline.behaviour.instructions import (
+    Instruction,
+    InstructionKind,
+    Move,
+    moves_to_instructions,
+)
 
 
 def test_reroute_drops_steps_onto_avoided_cells_and_bridges_the_gap_with_a_go_to():

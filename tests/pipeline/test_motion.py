@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from app.maps import GridMap, load_map
-from app.pipeline.kinematic import KinematicRobot
-from app.pipeline.motion import (
+from app.pipeline.control.follower import (
     ClearanceMap,
     FollowerConfig,
     GoalStatus,
     MotionController,
     wrap_angle,
 )
+from app.pipeline.kinematic import KinematicRobot
 from app.pipeline.robot_io import Pose2D
 
 OPEN = GridMap.from_array(np.ones((12, 12), dtype=bool), dock=(6, 6))

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from app.maps import GridMap
 from app.pipeline.kinematic import KinematicRobot
-from app.pipeline.observer import AnomalyCells, FailureReason, Observer, tilt_of
 from app.pipeline.robot_io import Pose2D
+from app.runtime.referee import AnomalyCells, FailureReason, Observer, tilt_of
 
 GRID = GridMap.from_text("########\n#......#\n#..D...#\n#......#\n########")
 

@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from app.maps import GridMap, load_map
-from app.pipeline.planner import (
+from app.pipeline.planning.coverage import (
     DEFAULT_PLANNER,
     MOVE_DELTAS,
     PLANNERS,

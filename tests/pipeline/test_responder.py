@@ -10,7 +10,10 @@ import pytest
 from py_trees.common import Status
 
 from app.maps import GridMap
-from app.pipeline.detectors import (
+from app.pipeline.behaviour.executor import Executor, ExecutorMode
+from app.pipeline.behaviour.instructions import InstructionKind
+from app.pipeline.behaviour.recovery_trees import all_trees, known_tree_names
+from app.pipeline.detection.detectors import (
     Cause,
     Detection,
     DetectionSource,
@@ -19,19 +22,16 @@ from app.pipeline.detectors import (
     build_detectors,
 )
 from app.pipeline.events import EventBus
-from app.pipeline.executor import Executor, ExecutorMode
-from app.pipeline.fmea import load_fmea
-from app.pipeline.instructions import InstructionKind
 from app.pipeline.kinematic import KinematicRobot
-from app.pipeline.recovery_trees import all_trees, known_tree_names
-from app.pipeline.responder import (
+from app.pipeline.recovery.controller import (
     InterventionError,
     RecoveryController,
     ResponderState,
     ResponseOutcome,
     planners_avoiding,
 )
-from app.pipeline.responders import default_responders
+from app.pipeline.recovery.fmea import load_fmea
+from app.pipeline.recovery.responders import default_responders
 from app.pipeline.robot_io import Contacts, ImuReading, Pose2D
 
 FMEA = load_fmea(Path(__file__).resolve().parents[2] / "fmea.json", known_trees=known_tree_names())

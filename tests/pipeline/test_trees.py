@@ -5,8 +5,8 @@ from __future__ import annotations
 from py_trees.common import Status
 
 from app.maps import GridMap
-from app.pipeline.executor import ExecutorMode
-from app.pipeline.trees import (
+from app.pipeline.behaviour.executor import ExecutorMode
+from app.pipeline.behaviour.trees import (
     RUN_INSTRUCTIONS,
     TREES,
     VACUUM_COVERAGE,

@@ -1,1 +1,1 @@
-"""Coverage planner internals; the public interface is `app.pipeline.planner`."""
+"""Planning: coverage planners, A*, route repair, the replan choice, the keep-clear adapters."""

@@ -26,7 +26,7 @@ from collections.abc import Callable, Collection, Iterable
 
 import numpy as np
 
-from app.pipeline.planner import MOVE_DELTAS, count_turns, moves_of
+from app.pipeline.planning.coverage import MOVE_DELTAS, count_turns, moves_of
 
 Cell = tuple[int, int]
 PathFn = Callable[[Cell, Cell], list[Cell]]

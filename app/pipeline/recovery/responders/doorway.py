@@ -32,8 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.maps import Cell, Doorway, GridMap, find_doorways
-from app.pipeline.instructions import Instruction, Move
-from app.pipeline.responders.base import (
+from app.pipeline.behaviour.instructions import Instruction, Move
+from app.pipeline.recovery.responders.base import (
     HEADING_OF_MOVE,
     ResponseContext,
     ResponseError,

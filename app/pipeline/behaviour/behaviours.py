@@ -7,7 +7,7 @@ started when the behaviour is interrupted. The work itself (following a path, tu
 
 Behaviours receive the shared `BehaviourContext` through `setup(context=...)`, as py_trees
 recommends for hardware handles, and talk to each other only through the blackboard keys of
-`app.pipeline.blackboard`, inside the namespace of the tree they belong to.
+`app.pipeline.behaviour.blackboard`, inside the namespace of the tree they belong to.
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ import py_trees
 from py_trees.common import Access, Status
 
 from app.maps import GridMap
-from app.pipeline import blackboard as keys
-from app.pipeline.instructions import Cell, Instruction, InstructionKind
-from app.pipeline.motion import GoalStatus, MotionController, wrap_angle
+from app.pipeline.behaviour import blackboard as keys
+from app.pipeline.behaviour.instructions import Cell, Instruction, InstructionKind
+from app.pipeline.control.follower import GoalStatus, MotionController, wrap_angle
 from app.pipeline.robot_io import RobotIO
 
 RoutePlanner = Callable[[Cell, frozenset[Cell]], list[Instruction]]

@@ -10,7 +10,7 @@ One control tick (20 Hz sim time): drain commands, add the anomalies that are du
 pipeline (tree, then controller: reads RobotIO, sets the velocity), step the physics 25 x 2 ms,
 run the tick hooks (the detectors of [4]) and the observer, measure coverage from the sim's
 ground-truth pose, publish a snapshot. Coverage and `cleaned_cells` are what the robot's centre
-actually passed (`app.pipeline.executor.cell_centre_reached`), never the plan.
+actually passed (`app.pipeline.behaviour.executor.cell_centre_reached`), never the plan.
 
 With the scenario's `pipeline` on, the recovery pipeline of issue [4] runs every control tick,
 before the executor ticks: read an `Observation` (the robot's readings and the next planned
@@ -37,7 +37,18 @@ from typing import Any
 import numpy as np
 
 from app.maps import Cell, GridMap, doorway_of, find_doorways, load_map
-from app.pipeline.detectors import (
+from app.pipeline.behaviour.executor import (
+    CONTROL_HZ,
+    Executor,
+    ExecutorMode,
+    cell_centre_reached,
+    path_finder,
+    plan_route_with,
+)
+from app.pipeline.behaviour.recovery_trees import MOVE_CABLE, all_trees, known_tree_names
+from app.pipeline.behaviour.trees import TREES
+from app.pipeline.control.follower import FollowerConfig
+from app.pipeline.detection.detectors import (
     Cause,
     DetectorBank,
     InjectedAnomaly,
@@ -46,28 +57,17 @@ from app.pipeline.detectors import (
     cells_along,
 )
 from app.pipeline.events import AnomalyChanged, Event, EventBus, RunFinished, StateChanged
-from app.pipeline.executor import (
-    CONTROL_HZ,
-    Executor,
-    ExecutorMode,
-    cell_centre_reached,
-    path_finder,
-    plan_route_with,
-)
-from app.pipeline.fmea import FmeaTable, load_fmea
-from app.pipeline.motion import FollowerConfig
-from app.pipeline.observer import AnomalyCells, FailureReason, Observer, Verdict
-from app.pipeline.recovery_trees import MOVE_CABLE, all_trees, known_tree_names
-from app.pipeline.responder import (
+from app.pipeline.recovery.controller import (
     Intervention,
     InterventionError,
     RecoveryController,
     ResponderState,
     planners_avoiding,
 )
-from app.pipeline.responders import default_responders
-from app.pipeline.responders.cable import CableResponder, SweepPushParams
-from app.pipeline.trees import TREES
+from app.pipeline.recovery.fmea import FmeaTable, load_fmea
+from app.pipeline.recovery.responders import default_responders
+from app.pipeline.recovery.responders.cable import CableResponder, SweepPushParams
+from app.runtime.referee import AnomalyCells, FailureReason, Observer, Verdict
 from app.scenario import AnomalyEntry, Scenario, ScenarioError, check_against_map
 from app.sim.anomalies import AnomalySpec, Cable, DoorThreshold, Flip
 from app.sim.simulator import TIMESTEP, Simulator
@@ -75,7 +75,7 @@ from app.sim.simulator import TIMESTEP, Simulator
 STEPS_PER_TICK = round(1.0 / CONTROL_HZ / TIMESTEP)
 """25 physics steps of 2 ms per 50 ms control tick."""
 
-FMEA_PATH = Path(__file__).resolve().parent.parent / "fmea.json"
+FMEA_PATH = Path(__file__).resolve().parents[2] / "fmea.json"
 """The FMEA table a run loads when it is not handed one."""
 
 RECOVERY_PROGRESS_M = 0.10

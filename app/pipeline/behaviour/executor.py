@@ -34,8 +34,16 @@ import py_trees
 from py_trees.common import Status
 
 from app.maps import GridMap
-from app.pipeline import blackboard as keys
-from app.pipeline.behaviours import BehaviourContext, GoTo
+from app.pipeline.behaviour import blackboard as keys
+from app.pipeline.behaviour.behaviours import BehaviourContext, GoTo
+from app.pipeline.behaviour.instructions import (
+    Cell,
+    Instruction,
+    InstructionKind,
+    moves_to_instructions,
+)
+from app.pipeline.behaviour.trees import TREES, VACUUM_COVERAGE, TreeBuilder, TreeSpec
+from app.pipeline.control.follower import ClearanceMap, FollowerConfig, MotionController
 from app.pipeline.events import (
     ErrorStateEnded,
     ErrorStateEntered,
@@ -45,12 +53,9 @@ from app.pipeline.events import (
     TreeFinished,
     TreeStarted,
 )
-from app.pipeline.instructions import Cell, Instruction, InstructionKind, moves_to_instructions
-from app.pipeline.motion import ClearanceMap, FollowerConfig, MotionController
-from app.pipeline.planner import moves_of, target_cells
+from app.pipeline.planning.coverage import moves_of, target_cells
 from app.pipeline.planning.repair import repair_route, route_cost
 from app.pipeline.robot_io import RobotIO
-from app.pipeline.trees import TREES, VACUUM_COVERAGE, TreeBuilder, TreeSpec
 
 CONTROL_HZ = 20.0
 """Control and tree tick rate in sim time (the run loop steps 25 x 2 ms of physics per tick)."""
@@ -628,8 +633,8 @@ def _adjacent(a: Cell, b: Cell) -> bool:
 def plan_route_with(
     grid: GridMap, planner: str | None = None
 ) -> Callable[[Cell, frozenset[Cell]], list[Instruction]]:
-    """A plan_route function over `app.pipeline.planner.plan_coverage` with a named planner."""
-    from app.pipeline import planner as planning
+    """A plan_route function over `app.pipeline.planning.coverage.plan_coverage` with a named planner."""
+    from app.pipeline.planning import coverage as planning
 
     name = planner or planning.DEFAULT_PLANNER
 
@@ -641,8 +646,8 @@ def plan_route_with(
 
 
 def path_finder(grid: GridMap) -> Callable[[Cell, Cell], list[Cell]]:
-    """A path_to function over `app.pipeline.planner.shortest_path`."""
-    from app.pipeline import planner as planning
+    """A path_to function over `app.pipeline.planning.coverage.shortest_path`."""
+    from app.pipeline.planning import coverage as planning
 
     def path_to(a: Cell, b: Cell) -> list[Cell]:
         return planning.shortest_path(grid, a, b)

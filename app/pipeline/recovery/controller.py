@@ -10,7 +10,7 @@ intervention; the robot is held still until it is acknowledged (by a person, or 
 sim seconds later in headless runs) and the robot is upright, then coverage resumes.
 
 The executor is reached only through the small `RecoveryExecutor` protocol below, which
-`app.pipeline.executor.Executor` satisfies; unit tests use a fake.
+`app.pipeline.behaviour.executor.Executor` satisfies; unit tests use a fake.
 
 States (`ResponderState`): idle -> recovering -> idle, or -> awaiting_intervention -> idle. A
 detection arriving while the controller is busy is recorded but not acted on, except a cause
@@ -30,12 +30,18 @@ from typing import Any, ClassVar, Protocol
 from py_trees.common import Status
 
 from app.maps import Cell, GridMap
-from app.pipeline.detectors import Cause, Detection, DetectorBank, Observation, tilt_from_quat
+from app.pipeline.behaviour.instructions import Instruction, moves_to_instructions
+from app.pipeline.detection.detectors import (
+    Cause,
+    Detection,
+    DetectorBank,
+    Observation,
+    tilt_from_quat,
+)
 from app.pipeline.events import Event
-from app.pipeline.fmea import FmeaRow, FmeaTable, SolutionKind
-from app.pipeline.instructions import Instruction, moves_to_instructions
-from app.pipeline.responders import Responder, ResponseContext, ResponseError
-from app.pipeline.responders.manual import TREE as AWAIT_TREE
+from app.pipeline.recovery.fmea import FmeaRow, FmeaTable, SolutionKind
+from app.pipeline.recovery.responders import Responder, ResponseContext, ResponseError
+from app.pipeline.recovery.responders.manual import TREE as AWAIT_TREE
 
 
 class RecoveryExecutor(Protocol):
@@ -250,7 +256,7 @@ class RecoveryController:
 
     Args:
         fmea: the validated table.
-        responders: solution name -> responder (`app.pipeline.responders.default_responders()`).
+        responders: solution name -> responder (`app.pipeline.recovery.responders.default_responders()`).
         executor: the executor (or any `RecoveryExecutor`).
         grid: the map responders plan on.
         replan: end recoveries with a new coverage plan (scenario "replan") rather than the
@@ -678,7 +684,7 @@ def planners_avoiding(
     whose route then ran straight over the cable. Falls back to the whole map only when the
     robot or the goal would be cut off.
     """
-    from app.pipeline import planner as planning
+    from app.pipeline.planning import coverage as planning
 
     name = planner or planning.DEFAULT_PLANNER
 

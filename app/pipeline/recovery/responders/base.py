@@ -14,11 +14,11 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 from app.maps import Cell, GridMap
-from app.pipeline.detectors import Detection
-from app.pipeline.executor import cell_centre_reached
-from app.pipeline.fmea import Solution
-from app.pipeline.instructions import Instruction, InstructionKind, Move
-from app.pipeline.planner import shortest_path
+from app.pipeline.behaviour.executor import cell_centre_reached
+from app.pipeline.behaviour.instructions import Instruction, InstructionKind, Move
+from app.pipeline.detection.detectors import Detection
+from app.pipeline.planning.coverage import shortest_path
+from app.pipeline.recovery.fmea import Solution
 from app.pipeline.robot_io import Pose2D
 
 HEADING_OF_MOVE: dict[Move, float] = {

@@ -8,15 +8,15 @@ controller raises a manual intervention saying so.
 
 from __future__ import annotations
 
-from app.pipeline.responders.base import (
+from app.pipeline.recovery.responders.base import (
     Responder,
     ResponseContext,
     ResponseError,
     ResponsePlan,
 )
-from app.pipeline.responders.cable import CableResponder
-from app.pipeline.responders.doorway import DoorwayResponder
-from app.pipeline.responders.manual import ManualResponder
+from app.pipeline.recovery.responders.cable import CableResponder
+from app.pipeline.recovery.responders.doorway import DoorwayResponder
+from app.pipeline.recovery.responders.manual import ManualResponder
 
 
 def default_responders() -> dict[str, Responder]:

@@ -36,8 +36,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from app.maps import Cell, GridMap
-from app.pipeline.instructions import Instruction, Move
-from app.pipeline.responders.base import (
+from app.pipeline.behaviour.instructions import Instruction, Move
+from app.pipeline.recovery.responders.base import (
     HEADING_OF_MOVE,
     OPPOSITE,
     ResponseContext,

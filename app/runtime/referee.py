@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from app.maps import GridMap
-from app.pipeline.instructions import Cell
+from app.pipeline.behaviour.instructions import Cell
 from app.pipeline.robot_io import RobotIO
 
 

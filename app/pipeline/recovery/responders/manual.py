@@ -9,7 +9,7 @@ acknowledgement and an upright robot, then ends the error state.
 
 from __future__ import annotations
 
-from app.pipeline.responders.base import ResponseContext, ResponseError, ResponsePlan
+from app.pipeline.recovery.responders.base import ResponseContext, ResponseError, ResponsePlan
 
 TREE = "await_manual_intervention"
 

@@ -20,8 +20,8 @@ from __future__ import annotations
 import py_trees
 from py_trees.composites import Sequence
 
-from app.pipeline.behaviours import CancelGoal
-from app.pipeline.trees import TREES, TreeBuilder, TreeSpec, create_instruction_loop
+from app.pipeline.behaviour.behaviours import CancelGoal
+from app.pipeline.behaviour.trees import TREES, TreeBuilder, TreeSpec, create_instruction_loop
 
 PERPENDICULAR_ALIGNMENT_TO_DOORWAY = "perpendicular_alignment_to_doorway"
 MOVE_CABLE = "move_cable"

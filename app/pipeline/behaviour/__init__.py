@@ -1,0 +1,1 @@
+"""Behaviour: the behaviour library, coverage and recovery trees, blackboard keys, the executor."""

@@ -1,0 +1,1 @@
+"""Control: the path follower (regulated pure pursuit) and its clearance map."""

@@ -1,0 +1,1 @@
+"""Detection: the detectors, their registry, injected detections."""

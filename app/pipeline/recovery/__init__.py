@@ -1,0 +1,1 @@
+"""Recovery: the FMEA table, the recovery controller and its records, one responder per solution."""

@@ -1,0 +1,25 @@
+"""Runtime: one run of a scenario, a simulator and the pipeline, stepped by one owner thread.
+
+The referee (`app.runtime.referee`) watches the run with ground truth and labels its failures;
+the pipeline never sees what it reads.
+"""
+
+from app.runtime.run import (
+    InterventionAlreadyAcknowledged,
+    InterventionNotFound,
+    Run,
+    RunResult,
+    RunSnapshot,
+    RunState,
+    run_scenario,
+)
+
+__all__ = [
+    "InterventionAlreadyAcknowledged",
+    "InterventionNotFound",
+    "Run",
+    "RunResult",
+    "RunSnapshot",
+    "RunState",
+    "run_scenario",
+]
