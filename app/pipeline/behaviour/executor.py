@@ -633,7 +633,7 @@ def _adjacent(a: Cell, b: Cell) -> bool:
 def plan_route_with(
     grid: GridMap, planner: str | None = None
 ) -> Callable[[Cell, frozenset[Cell]], list[Instruction]]:
-    """A plan_route function over `app.pipeline.planning.coverage.plan_coverage` with a named planner."""
+    """A plan_route function over `planning.coverage.plan_coverage` with a named planner."""
     from app.pipeline.planning import coverage as planning
 
     name = planner or planning.DEFAULT_PLANNER

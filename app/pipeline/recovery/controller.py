@@ -256,7 +256,7 @@ class RecoveryController:
 
     Args:
         fmea: the validated table.
-        responders: solution name -> responder (`app.pipeline.recovery.responders.default_responders()`).
+        responders: solution name -> responder (`responders.default_responders()`).
         executor: the executor (or any `RecoveryExecutor`).
         grid: the map responders plan on.
         replan: end recoveries with a new coverage plan (scenario "replan") rather than the
