@@ -8,10 +8,11 @@ A scenario is JSON::
                    {"type": "cable", "cells": [[r, c], ...], "at_s": null},
                    {"type": "flip", "at_s": 120}]}
 
-Anomalies without `at_s` are there from the start. `pipeline` and `auto_ack_s` are read by the
-recovery pipeline (issue [4]); the keys exist from the start so scenario files never change.
-`Scenario.from_dict` is the pure parser; `load_scenario` reads a file; `check_against_map`
-validates the cells against the map. Every error is one `ScenarioError` naming the field.
+Anomalies without `at_s` are there from the start. Each anomaly's fields are its kind's (see
+`app.anomalies.ANOMALY_KINDS`): the parser loops over the registry, so a new kind's scenario
+fields need no change here. `Scenario.from_dict` is the pure parser; `load_scenario` reads a
+file; `check_against_map` validates the cells against the map. Every error is one
+`ScenarioError` naming the field.
 """
 
 from __future__ import annotations
@@ -20,13 +21,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from app.anomalies import ANOMALY_KINDS, AnomalyEntry
+from app.anomalies.base import optional_number, parse_cell
 from app.jsonio import read_json
-from app.maps import Cell, GridMap
+from app.maps import GridMap
 
-ANOMALY_TYPES = ("doorway", "cable", "flip")
 DETECTION_MODES = ("oracle", "detectors")
 """oracle: detections come from the scenario's ground truth, as the dissertation's fake-detection
-publisher; detectors: only the sensor-based detectors of [4]."""
+publisher; detectors: only the sensor-based detectors."""
 _TOP_KEYS = {
     "map",
     "seed",
@@ -40,41 +42,10 @@ _TOP_KEYS = {
     "name",
     "description",
 }
-_ANOMALY_KEYS = {
-    "doorway": {"type", "cell", "height_m", "at_s"},
-    "cable": {"type", "cells", "at_s"},
-    "flip": {"type", "at_s", "direction"},
-}
 
 
 class ScenarioError(ValueError):
     """A scenario that cannot be run; the message names the file and the field."""
-
-
-@dataclass(frozen=True)
-class AnomalyEntry:
-    """One anomaly of a scenario. `cells` holds the doorway's one cell or the cable's cells."""
-
-    type: str
-    cells: tuple[Cell, ...] = ()
-    height_m: float | None = None
-    at_s: float | None = None
-    direction: int = 1
-    """flip only: +1 rolls to the right, -1 to the left."""
-
-    def to_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"type": self.type}
-        if self.type == "doorway":
-            out["cell"] = list(self.cells[0])
-            if self.height_m is not None:
-                out["height_m"] = self.height_m
-        elif self.type == "cable":
-            out["cells"] = [list(c) for c in self.cells]
-        elif self.direction != 1:
-            out["direction"] = self.direction
-        if self.at_s is not None:
-            out["at_s"] = self.at_s
-        return out
 
 
 @dataclass(frozen=True)
@@ -151,7 +122,7 @@ class Scenario:
             "detection": self.detection,
             "auto_ack_s": self.auto_ack_s,
             "max_sim_s": self.max_sim_s,
-            "anomalies": [a.to_dict() for a in self.anomalies],
+            "anomalies": [ANOMALY_KINDS[a.type].to_dict(a) for a in self.anomalies],
         }
         if self.name:
             out["name"] = self.name
@@ -177,19 +148,13 @@ def _replace_map(scenario: Scenario, map_name: str) -> Scenario:
 
 def check_against_map(scenario: Scenario, grid: GridMap, *, source: str = "scenario") -> None:
     """Check every anomaly's cells against the map (the simulator's own validation rules)."""
-    from app.sim.anomalies import Cable, DoorThreshold, validate_cable, validate_threshold
-
     for i, entry in enumerate(scenario.anomalies):
-        where = f"{source}: anomalies[{i}]"
+        kind = ANOMALY_KINDS[entry.type]
         try:
-            if entry.type == "doorway":
-                kwargs = {} if entry.height_m is None else {"height_m": entry.height_m}
-                validate_threshold(grid, DoorThreshold(cell=entry.cells[0], **kwargs))
-            elif entry.type == "cable":
-                validate_cable(grid, Cable(cells=entry.cells))
+            kind.validate(grid, entry)
         except ValueError as exc:
-            field_name = "cell" if entry.type == "doorway" else "cells"
-            raise ScenarioError(f"{where}.{field_name}: {exc}") from None
+            field_name = kind.cells_key or "type"
+            raise ScenarioError(f"{source}: anomalies[{i}].{field_name}: {exc}") from None
     if scenario.planner is not None:
         from app.pipeline.planning.coverage import PLANNERS
 
@@ -216,52 +181,42 @@ def _bool(value: Any, source: str, name: str) -> bool:
 
 
 def _optional_number(value: Any, source: str, name: str, *, positive: bool = False) -> float | None:
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ScenarioError(f"{source}: field '{name}' must be a number or null, got {value!r}")
-    if value < 0 or (positive and value == 0):
-        bound = "> 0" if positive else ">= 0"
-        raise ScenarioError(f"{source}: field '{name}' must be {bound}, got {value}")
-    return float(value)
-
-
-def _cell(value: Any, source: str, name: str) -> Cell:
-    if (
-        not isinstance(value, list | tuple)
-        or len(value) != 2
-        or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
-    ):
-        raise ScenarioError(f"{source}: field '{name}' must be a [row, col] pair of integers")
-    return int(value[0]), int(value[1])
+    try:
+        return optional_number(value, name, positive=positive)
+    except ValueError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
 
 
 def _anomaly(value: Any, source: str, where: str) -> AnomalyEntry:
     if not isinstance(value, dict):
         raise ScenarioError(f"{source}: field '{where}' must be an object")
-    kind = value.get("type")
-    if kind not in ANOMALY_TYPES:
+    kind = ANOMALY_KINDS.get(value.get("type"))  # type: ignore[arg-type]
+    if kind is None:
         raise ScenarioError(
-            f"{source}: field '{where}.type' must be one of {', '.join(ANOMALY_TYPES)}, "
-            f"got {kind!r}"
+            f"{source}: field '{where}.type' must be one of {', '.join(ANOMALY_KINDS)}, "
+            f"got {value.get('type')!r}"
         )
-    unknown = sorted(set(value) - _ANOMALY_KEYS[kind])
+    keys = {"type", "at_s", *kind.params, *([kind.cells_key] if kind.cells_key else [])}
+    unknown = sorted(set(value) - keys)
     if unknown:
-        raise ScenarioError(f"{source}: unknown field '{where}.{unknown[0]}' for a {kind}")
+        raise ScenarioError(f"{source}: unknown field '{where}.{unknown[0]}' for a {kind.name}")
     at_s = _optional_number(value.get("at_s"), source, f"{where}.at_s")
-    if kind == "doorway":
-        if "cell" not in value:
-            raise ScenarioError(f"{source}: missing field '{where}.cell'")
-        cell = _cell(value["cell"], source, f"{where}.cell")
-        height = _optional_number(value.get("height_m"), source, f"{where}.height_m", positive=True)
-        return AnomalyEntry("doorway", (cell,), height_m=height, at_s=at_s)
-    if kind == "cable":
-        cells = value.get("cells")
-        if not isinstance(cells, list) or not cells:
-            raise ScenarioError(f"{source}: field '{where}.cells' must be a list of [row, col]")
-        parsed = tuple(_cell(c, source, f"{where}.cells[{j}]") for j, c in enumerate(cells))
-        return AnomalyEntry("cable", parsed, at_s=at_s)
-    direction = value.get("direction", 1)
-    if direction not in (1, -1) or isinstance(direction, bool):
-        raise ScenarioError(f"{source}: field '{where}.direction' must be 1 or -1")
-    return AnomalyEntry("flip", (), at_s=at_s, direction=int(direction))
+    try:
+        cells = _cells(kind.cells_key, value, where)
+        params = kind.parse_params(value, where)
+    except ValueError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+    return AnomalyEntry.make(kind.name, cells, at_s=at_s, **params)
+
+
+def _cells(key: str | None, value: dict[str, Any], where: str) -> list[tuple[int, int]]:
+    if key is None:
+        return []
+    if key not in value:
+        raise ValueError(f"missing field '{where}.{key}'")
+    if key == "cell":
+        return [parse_cell(value["cell"], f"{where}.cell")]
+    cells = value[key]
+    if not isinstance(cells, list) or not cells:
+        raise ValueError(f"field '{where}.{key}' must be a list of [row, col]")
+    return [parse_cell(c, f"{where}.{key}[{j}]") for j, c in enumerate(cells)]

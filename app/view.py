@@ -6,10 +6,10 @@ cells as one batched mesh of tiles whose colours change as they get cleaned) and
 object, door thresholds, the live cable shape, optional lidar rays, and a GUI panel with state,
 coverage, sim time and the active behaviour tree with coloured node statuses.
 
-It never touches the simulation: a frame is an immutable copy taken from a run snapshot, pulled
-by the view's own thread at up to `scene_hz`. Software WebGL (no GPU) makes every scene update
-expensive for a browser, so the view only sends what changed, and drops to `fast_hz` while a run
-goes faster than real time (DESIGN.md section 5).
+It never touches the simulation: `frame_from_snapshot` builds a frame from a run's immutable
+`RunSnapshot`, pulled by the view's own thread at up to `scene_hz`. Software WebGL (no GPU)
+makes every scene update expensive for a browser, so the view only sends what changed, and drops
+to `fast_hz` while a run goes faster than real time.
 """
 
 from __future__ import annotations
@@ -20,14 +20,17 @@ import math
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from app.maps import GridMap
+from app.anomalies import ANOMALY_KINDS
+from app.maps import Cell, GridMap
+
+if TYPE_CHECKING:
+    from app.runtime.state import RunSnapshot
 
 log = logging.getLogger(__name__)
-
-Cell = tuple[int, int]
 
 STATE_COLOURS: dict[str, str] = {
     "idle": "#6b7280",
@@ -55,8 +58,6 @@ _WALL_RGB = (71, 85, 105)
 _PATH_RGB = (37, 99, 235)
 _ROBOT_RGB = (30, 41, 59)
 _HEADING_RGB = (250, 204, 21)
-_THRESHOLD_RGB = (234, 88, 12)
-_CABLE_RGB = (17, 17, 17)
 _LIDAR_RGB = (220, 38, 38)
 
 ROBOT_RADIUS = 0.175
@@ -70,6 +71,17 @@ class TreeLine:
     name: str
     status: str
     depth: int
+
+
+@dataclass(frozen=True)
+class AnomalyLines:
+    """One anomaly as the view draws it: world segments (a threshold's line) and polylines (a
+    cable's live shape), in its kind's colour."""
+
+    kind: str
+    colour: str
+    segments: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = ()
+    polylines: tuple[tuple[tuple[float, float, float], ...], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -90,10 +102,7 @@ class SceneFrame:
     body_wxyz: tuple[float, float, float, float] | None = None
     """Full 3D orientation of the chassis (shows a flipped robot); None = flat at `pose` yaw."""
     body_z: float = 0.0
-    thresholds: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = ()
-    """Each threshold's two ends (x, y)."""
-    cables: tuple[np.ndarray, ...] = field(default=(), compare=False)
-    """Each cable's vertex positions (N, 3), its live shape."""
+    anomalies: tuple[AnomalyLines, ...] = ()
     lidar: np.ndarray | None = field(default=None, compare=False)
     """(N, 2) world points where the rays ended, or None."""
     tree_name: str = ""
@@ -167,10 +176,8 @@ class SceneView:
                 self._colour_floor(frame.grid, frame.cleaned)
             if last is None or frame.path != last.path:
                 self._draw_path(frame.grid, frame.path)
-            if last is None or frame.thresholds != last.thresholds:
-                self._draw_thresholds(frame.thresholds)
-            if last is None or frame.cables or last.cables:
-                self._draw_cables(frame.cables)
+            if last is None or frame.anomalies != last.anomalies:
+                self._draw_anomalies(frame.anomalies)
             if self._show_lidar:
                 self._draw_lidar(frame)
             self._place_robot(frame)
@@ -233,8 +240,7 @@ class SceneView:
             position=(0.09, 0.0, ROBOT_HEIGHT + 0.005),
         )
         self._path_handle = None
-        self._threshold_handle = None
-        self._cable_handle = None
+        self._anomaly_handles: dict[str, object] = {}
         self._lidar_handle = None
 
     def _colour_floor(self, grid: GridMap, cleaned: frozenset[Cell]) -> None:
@@ -264,14 +270,26 @@ class SceneView:
         segs = np.stack([pts[:-1], pts[1:]], axis=1) if len(pts) > 1 else np.zeros((0, 2, 3))
         self._path_handle = self._segments("/path", segs, _PATH_RGB, 0.03)
 
-    def _draw_thresholds(self, strips: Sequence[tuple[tuple[float, float], ...]]) -> None:
-        segs = np.array([[(*a, 0.012), (*b, 0.012)] for a, b in strips]).reshape(-1, 2, 3)
-        self._threshold_handle = self._segments("/thresholds", segs, _THRESHOLD_RGB, 0.06)
-
-    def _draw_cables(self, cables: Sequence[np.ndarray]) -> None:
-        parts = [np.stack([v[:-1], v[1:]], axis=1) for v in cables if v is not None and len(v) > 1]
-        segs = np.concatenate(parts) if parts else np.zeros((0, 2, 3))
-        self._cable_handle = self._segments("/cables", segs, _CABLE_RGB, 0.02)
+    def _draw_anomalies(self, anomalies: Sequence[AnomalyLines]) -> None:
+        """One segments object per kind and drawing style; kinds no longer present are hidden."""
+        groups: dict[str, tuple[str, list[np.ndarray], float]] = {}
+        for item in anomalies:
+            if item.segments:
+                flat = [[(*a, 0.012), (*b, 0.012)] for a, b in item.segments]
+                key = f"/anomalies/{item.kind}/lines"
+                groups.setdefault(key, (item.colour, [], 0.06))[1].append(np.array(flat))
+            for line in item.polylines:
+                if len(line) > 1:
+                    v = np.asarray(line, dtype=float)
+                    key = f"/anomalies/{item.kind}/shapes"
+                    groups.setdefault(key, (item.colour, [], 0.02))[1].append(
+                        np.stack([v[:-1], v[1:]], axis=1)
+                    )
+        for key in set(self._anomaly_handles) - set(groups):
+            self._anomaly_handles[key] = self._segments(key, np.zeros((0, 2, 3)), (0, 0, 0), 0.01)
+        for key, (colour, parts, width) in groups.items():
+            segs = np.concatenate(parts).reshape(-1, 2, 3)
+            self._anomaly_handles[key] = self._segments(key, segs, _rgb(colour), width)
 
     def _draw_lidar(self, frame: SceneFrame) -> None:
         if frame.lidar is None or len(frame.lidar) == 0:
@@ -313,6 +331,46 @@ class SceneView:
             self._progress.value = percent
         if last is None or (frame.tree_name, frame.tree) != (last.tree_name, last.tree):
             self._tree_html.content = _tree_html(frame.tree_name, frame.tree)
+
+
+def frame_from_snapshot(
+    grid: GridMap, run_id: str | None, state: str, snap: RunSnapshot | None
+) -> SceneFrame:
+    """What the view draws for a run's snapshot (None: the map idle, robot on the dock)."""
+    if snap is None:
+        x, y = grid.cell_to_world(grid.dock)
+        return SceneFrame(
+            grid=grid, run_id=run_id, state=state, detail=None, sim_time=0.0, coverage=0.0,
+            pose=(x, y, 0.0),
+        )  # fmt: skip
+    anomalies = []
+    for a in snap.anomalies:
+        kind = ANOMALY_KINDS.get(a.type)
+        colour = kind.colour if kind is not None else "#6b7280"
+        if a.drawing.segments or a.drawing.polylines:
+            anomalies.append(AnomalyLines(a.type, colour, a.drawing.segments, a.drawing.polylines))
+    return SceneFrame(
+        grid=grid,
+        run_id=run_id,
+        state=state,
+        detail=snap.detail or None,
+        sim_time=snap.sim_time,
+        coverage=snap.coverage,
+        pose=snap.pose,
+        cleaned=snap.cleaned,
+        path=snap.route_ahead,
+        body_wxyz=snap.body_wxyz,
+        body_z=snap.body_z,
+        anomalies=tuple(anomalies),
+        tree_name=snap.active_tree or "",
+        tree=tuple(TreeLine(n.name, n.status, n.depth) for n in snap.nodes),
+        real_time_factor=snap.real_time_factor,
+    )
+
+
+def _rgb(colour: str) -> tuple[int, int, int]:
+    value = colour.lstrip("#")
+    return int(value[0:2], 16), int(value[2:4], 16), int(value[4:6], 16)
 
 
 def _status_html(frame: SceneFrame | None) -> str:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from app.maps import GridMap
-from app.view import SceneFrame, SceneView, TreeLine
+from app.view import AnomalyLines, SceneFrame, SceneView, TreeLine
 
 GRID = GridMap.from_text("#######\n#D....#\n#.....#\n#######", name="tiny")
 
@@ -46,8 +46,10 @@ def test_frames_draw_floor_colours_path_cable_and_tree(view):
     view.draw(frame())
     assert view._clean_handle is None
     clean = frame(cleaned=frozenset({(1, 2), (2, 3), (0, 0)}), path=((1, 2), (1, 3), (2, 3)),
-                  cables=(np.array([[0.5, 0.5, 0.01], [1.0, 0.5, 0.01], [1.5, 0.6, 0.01]]),),
-                  thresholds=(((1.0, 0.2), (1.0, 0.9)),),
+                  anomalies=(AnomalyLines("cable", "#111111", polylines=(
+                                 ((0.5, 0.5, 0.01), (1.0, 0.5, 0.01), (1.5, 0.6, 0.01)),)),
+                             AnomalyLines("doorway", "#ea580c",
+                                          segments=(((1.0, 0.2), (1.0, 0.9)),))),
                   tree_name="vacuum_coverage",
                   tree=(TreeLine("vacuum_coverage", "RUNNING", 0),
                         TreeLine("plan_route", "SUCCESS", 1)))  # fmt: skip
@@ -58,6 +60,22 @@ def test_frames_draw_floor_colours_path_cable_and_tree(view):
     assert "cleaning" in view._status_html.content and "25.0%" in view._status_html.content
     assert view._progress.value == 25.0
     assert view._robot.position[0] == pytest.approx(0.5)
+    # The route ahead: three cells, two segments joining their centres.
+    path = np.asarray(view._path_handle.points)
+    assert path.shape == (2, 2, 3)
+    assert path[0, 0, :2] == pytest.approx(GRID.cell_to_world((1, 2)))
+    assert path[1, 1, :2] == pytest.approx(GRID.cell_to_world((2, 3)))
+    # Each kind in its own colour: the cable's two segments, the threshold's one line.
+    cable = view._anomaly_handles["/anomalies/cable/shapes"]
+    assert np.asarray(cable.points).shape == (2, 2, 3) and cable.visible
+    assert np.asarray(cable.colors).reshape(-1, 3)[0].tolist() == [17, 17, 17]
+    door = view._anomaly_handles["/anomalies/doorway/lines"]
+    assert np.asarray(door.points)[0, :, :2] == pytest.approx(np.array([[1.0, 0.2], [1.0, 0.9]]))
+    assert np.asarray(door.colors).reshape(-1, 3)[0].tolist() == [234, 88, 12]
+    # The cable taken away: its drawing is hidden, the threshold's stays.
+    view.draw(frame(anomalies=(clean.anomalies[1],), path=clean.path, cleaned=clean.cleaned))
+    assert not view._anomaly_handles["/anomalies/cable/shapes"].visible
+    assert view._anomaly_handles["/anomalies/doorway/lines"].visible
 
 
 def test_the_view_thread_follows_its_source(view):

@@ -57,6 +57,12 @@ def fmea(service: ServiceDep) -> list[s.FmeaRow]:
     return service.fmea()
 
 
+@router.get("/anomaly-kinds", response_model=list[s.AnomalyKindInfo], tags=["meta"])
+def anomaly_kinds(service: ServiceDep) -> list[s.AnomalyKindInfo]:
+    """Every anomaly kind the server knows, and how each is placed."""
+    return service.anomaly_kinds()
+
+
 # -- runs ------------------------------------------------------------------------------------
 @router.post(
     "/runs", response_model=s.RunSummary, status_code=201, tags=["runs"], responses=_errors(422)

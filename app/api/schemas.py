@@ -7,7 +7,6 @@ Cells are `[row, col]` pairs with row 0 at the top of the map; poses are world m
 
 from __future__ import annotations
 
-from enum import StrEnum
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -75,7 +74,7 @@ class MapInfo(BaseModel):
 
 
 class RunRequest(BaseModel):
-    """A scenario to run (the fields of a headless run, issue [3])."""
+    """A scenario to run (the fields of a headless run)."""
 
     model_config = ConfigDict(extra="forbid")
 
@@ -108,7 +107,8 @@ class Pose(BaseModel):
 
 class AnomalyInfo(BaseModel):
     id: int
-    type: Literal["cable", "doorway", "flip"]
+    type: str
+    """An anomaly kind's name (GET /api/anomaly-kinds)."""
     cells: list[CellModel]
     added_at: float
     """Sim time it was placed, seconds."""
@@ -180,10 +180,8 @@ class RunSnapshot(BaseModel):
     cleaned: list[CellModel]
     """Every cell cleaned so far (the dashboard shades them)."""
     route_ahead: list[CellModel]
-    """The next cells of the planned route, robot's cell first (at most ROUTE_AHEAD_CELLS)."""
-
-
-ROUTE_AHEAD_CELLS = 40
+    """The next cells of the planned route, robot's cell first (at most
+    `app.runtime.snapshots.ROUTE_AHEAD_CELLS`)."""
 
 
 class RunSummary(BaseModel):
@@ -210,10 +208,25 @@ class RunSummary(BaseModel):
     interventions: int
 
 
-class AnomalyType(StrEnum):
-    CABLE = "cable"
-    DOORWAY = "doorway"
-    FLIP = "flip"
+class AnomalyKindInfo(BaseModel):
+    """An anomaly kind, as the dashboard builds its tool from it."""
+
+    name: str
+    """The kind's one name: the `type` of requests, snapshots and scenarios."""
+    label: str
+    placement: Literal["cell", "straight_run", "none"]
+    """How it is placed: one cell (`cell`), both ends of a straight run (`start`, `end`), or
+    no position."""
+    cells_from: Literal["doorway_cells", "reachable"] | None
+    """Which cells the dashboard offers while placing it (the map's doorway cells, any
+    reachable floor cell) or None."""
+    max_cells: int
+    auto_place: bool
+    """Whether the server can choose where (a request with only the type)."""
+    cause: str
+    """The FMEA cause its detection raises."""
+    colour: str
+    description: str
 
 
 class AnomalyRequest(BaseModel):
@@ -228,7 +241,8 @@ class AnomalyRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    type: AnomalyType
+    type: str
+    """An anomaly kind's name (GET /api/anomaly-kinds)."""
     cell: CellModel | None = None
     start: CellModel | None = None
     end: CellModel | None = None
@@ -236,7 +250,7 @@ class AnomalyRequest(BaseModel):
 
 class AnomalyPlaced(BaseModel):
     id: int
-    type: AnomalyType
+    type: str
     cells: list[CellModel]
     auto_placed: bool
     """True when the server chose where (the request gave only the type)."""

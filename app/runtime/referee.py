@@ -1,4 +1,4 @@
-"""Observer: the referee that ends a run as failed, and says why.
+"""Referee: watches a run with ground truth, ends it as failed, and says why.
 
 Two watches, as the dissertation's experiments judged a run: no progress (no new cell reached
 for 20 s of sim time while a motion goal is active) and the robot's tilt (wheels off the
@@ -14,8 +14,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from enum import StrEnum
 
-from app.maps import GridMap
-from app.pipeline.behaviour.instructions import Cell
+from app.maps import Cell, GridMap
 from app.pipeline.robot_io import RobotIO
 
 
@@ -48,9 +47,10 @@ class Verdict:
 
 @dataclass(frozen=True)
 class AnomalyCells:
-    """Ground truth for labelling only: an anomaly's kind ("doorway", "cable") and its cells."""
+    """Ground truth for labelling only: the label a run stranded beside an anomaly gets (its
+    kind's `failure_label`) and the cells the anomaly lies in now."""
 
-    kind: str
+    label: FailureReason
     cells: tuple[Cell, ...]
 
 
@@ -60,7 +60,7 @@ def tilt_of(quat: tuple[float, float, float, float]) -> float:
     return math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (qx * qx + qy * qy))))
 
 
-class Observer:
+class Referee:
     """Watches one run; `update()` once per control tick returns a Verdict when it has failed.
 
     Progress means entering the centre region of a cell other than the last two cells reached
@@ -180,12 +180,9 @@ class Observer:
         return True
 
     def _label(self, cell: Cell) -> FailureReason:
-        """stuck_on_doorway / stuck_on_cable when within one cell of such an anomaly."""
+        """The label of the first anomaly within one cell of `cell` (e.g. stuck_on_cable)."""
         near = {(cell[0] + dr, cell[1] + dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)}
         for anomaly in self.anomaly_cells():
             if near.intersection(anomaly.cells):
-                if anomaly.kind == "doorway":
-                    return FailureReason.STUCK_ON_DOORWAY
-                if anomaly.kind == "cable":
-                    return FailureReason.STUCK_ON_CABLE
+                return anomaly.label
         return FailureReason.STUCK

@@ -1,96 +1,59 @@
 """Run: one simulator and one pipeline, stepped by one owner thread.
 
-A `Run` joins the MuJoCo `Simulator` and the pipeline (`Executor`, `Observer`). Exactly one
-thread steps it (MuJoCo kills the process if MjData is touched mid-step): either the caller's
-(headless: `run_to_end()`, flat out) or the run's own thread (`start(speed)`, paced to speed x
-real time). Other threads never touch the sim; they `submit()` a command and wait on the
-returned future, and read the immutable `snapshot` and the events on `bus`.
+A `Run` joins the MuJoCo `Simulator`, the pipeline wired by `build_pipeline` and the referee.
+Exactly one thread steps it (see `app.runtime.owner`): the caller's (`run_to_end()`, flat out)
+or the run's own (`start(speed)`). Other threads `submit()` commands and read the immutable
+`snapshot` and the events on `bus`.
 
-One control tick (20 Hz sim time): drain commands, add the anomalies that are due, tick the
-pipeline (tree, then controller: reads RobotIO, sets the velocity), step the physics 25 x 2 ms,
-run the tick hooks (the detectors of [4]) and the observer, measure coverage from the sim's
-ground-truth pose, publish a snapshot. Coverage and `cleaned_cells` are what the robot's centre
-actually passed (`app.pipeline.behaviour.executor.cell_centre_reached`), never the plan.
-
-With the scenario's `pipeline` on, the recovery pipeline of issue [4] runs every control tick,
-before the executor ticks: read an `Observation` (the robot's readings and the next planned
-cells), run the detector bank (injected detections first), let the `RecoveryController` act on
-what it found (FMEA row -> responder -> recovery tree in the executor's error state, or a manual
-intervention), then tick the executor. A detection therefore starts its response on its own tick
-(latency 0). The oracle detectors are told where the injected thresholds and cables are (a
-cable's cells are refreshed from its live vertices whenever it moves); responders only ever see
-a detection's cells. See docs/recovery.md.
+One control tick (20 Hz sim time): run the queued commands, add the anomalies that are due,
+then, with the scenario's pipeline on, read an `Observation` (the robot's readings and the next
+planned cells), run the detector bank (injected detections first) and let the recovery
+controller act on what it found (FMEA row -> responder -> recovery tree in the executor's
+error state, or a manual intervention); tick the executor (tree, then controller: reads RobotIO,
+sets the velocity); step the physics 25 x 2 ms; let the referee judge from ground truth; measure
+coverage from the sim's ground-truth pose; publish a snapshot. Detection therefore runs before
+the physics step of its tick and a response starts on the tick of its detection. Coverage and
+`cleaned` are what the robot's centre actually passed (`cell_centre_reached`), never the plan.
 """
 
 from __future__ import annotations
 
-import queue
 import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
-from dataclasses import dataclass, field
-from enum import StrEnum
-from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from app.maps import Cell, GridMap, doorway_of, find_doorways, load_map
-from app.pipeline.behaviour.executor import (
-    CONTROL_HZ,
-    Executor,
-    ExecutorMode,
-    cell_centre_reached,
-    path_finder,
-    plan_route_with,
-)
-from app.pipeline.behaviour.recovery_trees import MOVE_CABLE, all_trees, known_tree_names
-from app.pipeline.behaviour.trees import TREES
+from app.anomalies import ANOMALY_KINDS, AnomalyEntry, KindContext, PlacementError
+from app.config import Settings
+from app.maps import Cell, GridMap, find_doorways, load_map
+from app.pipeline.behaviour.executor import CONTROL_HZ, ExecutorMode, cell_centre_reached
+from app.pipeline.behaviour.recovery_trees import MOVE_CABLE
 from app.pipeline.control.follower import FollowerConfig
-from app.pipeline.detection.detectors import (
-    Cause,
-    DetectorBank,
-    InjectedAnomaly,
-    Observation,
-    build_detectors,
-    cells_along,
-)
+from app.pipeline.detection.detectors import Cause, Observation
 from app.pipeline.events import AnomalyChanged, Event, EventBus, RunFinished, StateChanged
 from app.pipeline.recovery.controller import (
     Intervention,
     InterventionError,
-    RecoveryController,
     ResponderState,
-    planners_avoiding,
 )
-from app.pipeline.recovery.fmea import FmeaTable, load_fmea
-from app.pipeline.recovery.responders import default_responders
-from app.pipeline.recovery.responders.cable import CableResponder, SweepPushParams
-from app.runtime.referee import AnomalyCells, FailureReason, Observer, Verdict
-from app.scenario import AnomalyEntry, Scenario, ScenarioError, check_against_map
-from app.sim.anomalies import AnomalySpec, Cable, DoorThreshold, Flip
+from app.pipeline.recovery.fmea import FmeaTable
+from app.runtime.build import build_pipeline, load_run_fmea
+from app.runtime.owner import CommandHandler, CommandQueue, OwnerThread, RateMeter
+from app.runtime.referee import FailureReason, Referee, Verdict
+from app.runtime.schedule import AnomalySchedule, ScheduledAnomaly
+from app.runtime.snapshots import SnapshotBuilder
+from app.runtime.state import RunResult, RunSnapshot, RunState
+from app.runtime.truth import GroundTruth
+from app.scenario import Scenario, ScenarioError, check_against_map
 from app.sim.simulator import TIMESTEP, Simulator
 
 STEPS_PER_TICK = round(1.0 / CONTROL_HZ / TIMESTEP)
 """25 physics steps of 2 ms per 50 ms control tick."""
 
-FMEA_PATH = Path(__file__).resolve().parents[2] / "fmea.json"
-"""The FMEA table a run loads when it is not handed one."""
-
 RECOVERY_PROGRESS_M = 0.10
-"""While a recovery tree runs, moving this far counts as progress for the observer (the cable
+"""While a recovery tree runs, moving this far counts as progress for the referee (the cable
 sweep strokes back and forth along one row without reaching new cell centres)."""
-
-SWEEP_PUSH = SweepPushParams(
-    push_m=0.20, step_m=0.30, push_speed=0.12, travel_speed=0.18, back_off_m=0.20
-)
-"""The cable sweep as tuned in MuJoCo (docs/recovery.md): deeper strokes and wider stations than
-the responder's defaults cut the passes, and so the sim time, by about four; travel stays
-below the brush's 0.2 m/s jam speed."""
-
-CABLE_MOVED_M = 0.01
-"""A cable whose vertices moved this far since the oracle was last told is re-reported."""
 
 
 class InterventionNotFound(InterventionError, LookupError):
@@ -99,95 +62,6 @@ class InterventionNotFound(InterventionError, LookupError):
 
 class InterventionAlreadyAcknowledged(InterventionError):
     """`ack` named an intervention that was acknowledged before (the API answers 409)."""
-
-
-class RunState(StrEnum):
-    """Run states, as robot vacuums report them (Home Assistant's vacuum states)."""
-
-    IDLE = "idle"
-    """Created, not started."""
-    CLEANING = "cleaning"
-    """Working through the coverage route (recoveries of [4] are a detail of cleaning)."""
-    PAUSED = "paused"
-    """Paused by a command; the route is kept."""
-    RETURNING = "returning"
-    """Every cell cleaned (by the pipeline's estimate), driving back to the dock."""
-    DOCKED = "docked"
-    """Back at the dock with the route done: the run succeeded."""
-    ERROR = "error"
-    """The run failed; `failure_reason` says why."""
-
-
-@dataclass(frozen=True)
-class RunSnapshot:
-    """What readers (API, viewer, websocket) see of a run after a control tick."""
-
-    sim_time: float
-    wall_time: float
-    state: RunState
-    detail: str
-    pose: tuple[float, float, float]
-    command: tuple[float, float]
-    tilt: float
-    coverage: float
-    cleaned_cells: int
-    reachable_cells: int
-    active_tree: str | None
-    nodes: tuple[tuple[str, str], ...]
-    carrot: tuple[float, float] | None
-    anomalies: tuple[dict[str, Any], ...]
-    failure_reason: FailureReason
-    executor_mode: str
-    pending_interventions: tuple[dict[str, Any], ...] = ()
-    """Interventions raised and not yet acknowledged (`Intervention.to_dict()`)."""
-    interventions: tuple[dict[str, Any], ...] = ()
-    """Every intervention of the run so far."""
-    recoveries: tuple[dict[str, Any], ...] = ()
-    """Every response of the run so far (`ResponseRecord.to_dict()`)."""
-
-
-@dataclass
-class RunResult:
-    """The outcome of a run, as `python -m app run --json` prints it."""
-
-    success: bool
-    state: RunState
-    failure_reason: FailureReason
-    sim_time_s: float
-    wall_time_s: float
-    coverage: float
-    cleaned_cells: int
-    reachable_cells: int
-    recoveries: list[dict[str, Any]] = field(default_factory=list)
-    interventions: list[dict[str, Any]] = field(default_factory=list)
-    detections: list[dict[str, Any]] = field(default_factory=list)
-    detail: str = ""
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "success": self.success,
-            "state": self.state.value,
-            "failure_reason": self.failure_reason.value,
-            "sim_time_s": round(self.sim_time_s, 3),
-            "wall_time_s": round(self.wall_time_s, 3),
-            "coverage": round(self.coverage, 6),
-            "cleaned_cells": self.cleaned_cells,
-            "reachable_cells": self.reachable_cells,
-            "recoveries": list(self.recoveries),
-            "interventions": list(self.interventions),
-            "detections": list(self.detections),
-        }
-
-
-@dataclass
-class _Scheduled:
-    index: int
-    entry: AnomalyEntry
-    sim_id: int | None = None
-
-
-TickHook = Callable[["Run"], None]
-CommandHandler = Callable[..., Any]
 
 
 def default_max_sim_s(grid: GridMap, max_speed: float) -> float:
@@ -206,9 +80,11 @@ class Run:
         bus: EventBus | None = None,
         follower: FollowerConfig | None = None,
         fmea: FmeaTable | None = None,
+        settings: Settings | None = None,
         wall_clock: Callable[[], float] = time.time,
     ) -> None:
-        """`fmea` replaces the table loaded from FMEA_PATH (the API's edited table)."""
+        """`fmea` is the table the run uses; without it, the one at `settings.fmea_path`
+        (`VACUUM_FMEA_PATH`) is loaded when the pipeline is on."""
         self.scenario = scenario
         self.grid = grid if grid is not None else load_map(scenario.map)
         check_against_map(scenario, self.grid)
@@ -216,51 +92,33 @@ class Run:
         self._wall_clock = wall_clock
         self.follower = follower or FollowerConfig()
         self.sim = Simulator(self.grid, seed=scenario.seed)
-        self.detector_bank: DetectorBank | None = None
-        self.recovery: RecoveryController | None = None
-        if scenario.pipeline:
-            self.detector_bank = build_detectors()
-            plan_route, path_to = planners_avoiding(
-                self.grid, self._keep_clear_cells, scenario.planner
-            )
-            trees = all_trees()
-        else:
-            plan_route = plan_route_with(self.grid, scenario.planner)
-            path_to = path_finder(self.grid)
-            trees = dict(TREES)
-        self.executor = Executor(
-            self.sim,
+        if scenario.pipeline and fmea is None:
+            fmea = load_run_fmea((settings or Settings()).fmea_path)
+        self.fmea = fmea
+        pipeline = build_pipeline(
+            scenario,
             self.grid,
-            plan_route,
-            path_to,
-            trees=trees,
-            follower=self.follower,
+            self.sim,
+            fmea=fmea,  # type: ignore[arg-type]
             bus=self.bus,
+            follower=self.follower,
             wall_clock=wall_clock,
+            publish=self._publish_pipeline_event,
+            on_acknowledged=self._on_acknowledged,
         )
-        if scenario.pipeline:
-            self.executor.skip_cleaned_on_resume = True
-            self.executor.keep_clear = self._keep_clear_cells
-            table = fmea
-            if table is None:
-                table = load_fmea(FMEA_PATH, known_trees=known_tree_names())
-            responders = default_responders()
-            responders[MOVE_CABLE] = CableResponder(SWEEP_PUSH)
-            self.recovery = RecoveryController(
-                table,
-                responders,
-                self.executor,
-                self.grid,
-                replan=scenario.replan,
-                auto_ack_s=scenario.auto_ack_s,
-                publish=self._publish_pipeline_event,
-                on_acknowledged=self._on_acknowledged,
-                detectors=self.detector_bank,
-                wall_clock=wall_clock,
-            )
+        self.executor = pipeline.executor
+        self.detector_bank = pipeline.detectors
+        self.recovery = pipeline.recovery
+        self.kinds = KindContext(self.grid, tuple(find_doorways(self.grid)))
+        self.schedule = AnomalySchedule(scenario.anomalies)
+        self.truth = GroundTruth(
+            self.sim,
+            self.kinds,
+            self.schedule,
+            oracles=self.detector_bank if scenario.detection == "oracle" else None,
+        )
         max_sim = scenario.max_sim_s or default_max_sim_s(self.grid, self.follower.desired_speed)
-        self.observer = Observer(self.grid, max_sim_s=max_sim, anomaly_cells=self._anomaly_cells)
-        self._doorways = find_doorways(self.grid)
+        self.referee = Referee(self.grid, max_sim_s=max_sim, anomaly_cells=self.truth.referee_cells)
         self.state = RunState.IDLE
         self.detail = ""
         self.failure_reason = FailureReason.NONE
@@ -275,31 +133,35 @@ class Run:
         self.detections: list[dict[str, Any]] = []
         """Detections with how they were handled, replaced as a whole."""
         self._records_dirty = False
-        self._cable_vertices: dict[int, np.ndarray] = {}
-        self.tick_hooks: list[TickHook] = []
-        """Called after each physics chunk, before the observer ([4]'s detectors/responder)."""
         self.ticks = 0
-        self._scheduled = [_Scheduled(i, e) for i, e in enumerate(scenario.anomalies)]
-        self._commands: queue.Queue[tuple[str, tuple[Any, ...], Future[Any]]] = queue.Queue()
-        self._handlers: dict[str, CommandHandler] = {
+        self._commands = CommandQueue()
+        handlers: dict[str, CommandHandler] = {
             "pause": self.pause,
             "resume": self.resume,
             "stop": self.stop_run,
             "add_anomaly": self.add_anomaly,
+            "place_on_route": self.place_on_route,
             "remove_anomaly": self.remove_anomaly,
             "set_speed": self._set_speed,
         }
         if self.recovery is not None:
-            self._handlers["inject_detection"] = self.inject_detection
-            self._handlers["ack"] = self.acknowledge
-        self._speed: float | None = None
-        self._thread: threading.Thread | None = None
-        self._stop_thread = threading.Event()
+            handlers["inject_detection"] = self.inject_detection
+            handlers["ack"] = self.acknowledge
+        for name, handler in handlers.items():
+            self._commands.register(name, handler)
+        self._owner = OwnerThread(
+            self.tick,
+            sim_time=lambda: self.sim.sim_time,
+            done=lambda: self.finished,
+            paused=lambda: self.state is RunState.PAUSED,
+            on_exit=self._drain_commands,
+        )
+        self._rate = RateMeter()
         self._wall_start: float | None = None
         self._wall_elapsed = 0.0
-        self._finished = threading.Event()
-        self._anomaly_summaries: tuple[dict[str, Any], ...] = ()
-        self.snapshot: RunSnapshot = self._make_snapshot()
+        self._finished_event = threading.Event()
+        self._snapshots = SnapshotBuilder(self, wall_clock)
+        self.snapshot: RunSnapshot = self._snapshots.build()
 
     # -- properties ------------------------------------------------------------------------
 
@@ -312,81 +174,39 @@ class Run:
         reachable = self.grid.reachable_count
         return len(self.cleaned) / reachable if reachable else 1.0
 
-    def register_command(self, name: str, handler: CommandHandler) -> None:
-        """Add a command the owner thread runs between ticks (e.g. [4]'s "ack")."""
-        self._handlers[name] = handler
+    @property
+    def real_time_factor(self) -> float:
+        return self._rate.rate
 
     # -- commands (any thread) ---------------------------------------------------------------
 
     def submit(self, name: str, *args: Any) -> Future[Any]:
         """Queue a command; the owner thread runs it at the start of its next tick.
 
-        The future holds the handler's result or its exception.
+        The future holds the handler's result or its exception; by the time it resolves the
+        snapshot shows the command's effect.
         """
-        future: Future[Any] = Future()
-        if name not in self._handlers:
-            future.set_exception(KeyError(f"unknown command {name!r}"))
-            return future
-        self._commands.put((name, args, future))
-        return future
+        return self._commands.submit(name, *args)
 
     def _drain_commands(self) -> None:
-        while True:
-            try:
-                name, args, future = self._commands.get_nowait()
-            except queue.Empty:
-                return
-            if not future.set_running_or_notify_cancel():
-                continue
-            try:
-                result = self._handlers[name](*args)
-            except Exception as exc:  # the caller sees it through the future
-                future.set_exception(exc)
-                continue
-            # Whoever waits on the future reads the snapshot next: it must show the command's
-            # effect (an anomaly added, a pause) rather than the state of the tick before.
-            self._publish_snapshot()
-            future.set_result(result)
+        self._commands.drain(after_each=self._publish_snapshot)
 
     # -- owner-thread operations -------------------------------------------------------------
 
     def start(self, speed: float | None = None) -> None:
         """Step on the run's own thread, paced to `speed` x real time (None = flat out)."""
-        if self._thread is not None:
-            return
-        self._speed = speed
-        self._stop_thread.clear()
-        self._thread = threading.Thread(target=self._thread_main, name="run-owner", daemon=True)
-        self._thread.start()
+        self._owner.start(speed)
 
     def join(self, timeout: float | None = None) -> bool:
         """Wait for the run to finish; returns whether it did."""
-        return self._finished.wait(timeout)
+        return self._finished_event.wait(timeout)
 
     def shutdown(self) -> None:
         """Stop the owner thread (the run stays where it is)."""
-        self._stop_thread.set()
-        if self._thread is not None:
-            self._thread.join()
-            self._thread = None
-
-    def _thread_main(self) -> None:
-        wall0 = time.perf_counter()
-        sim0 = self.sim.sim_time
-        while not self._stop_thread.is_set() and not self.finished:
-            self.tick()
-            speed = self._speed
-            if speed is not None and speed > 0:
-                ahead = (self.sim.sim_time - sim0) / speed - (time.perf_counter() - wall0)
-                if ahead > 0:
-                    time.sleep(min(ahead, 0.1))
-            if self.state is RunState.PAUSED:
-                time.sleep(0.01)
-                wall0, sim0 = time.perf_counter(), self.sim.sim_time
-        self._drain_commands()
+        self._owner.stop()
 
     def _set_speed(self, speed: float | None) -> float | None:
-        self._speed = speed
+        self._owner.speed = speed
         return speed
 
     def run_to_end(
@@ -424,18 +244,16 @@ class Run:
         self.executor.tick()
         self.sim.step(STEPS_PER_TICK)
         self.ticks += 1
-        for hook in self.tick_hooks:
-            hook(self)
+        self._rate.update(self.sim.sim_time)
         true = self.sim.true_pose()
         cell = cell_centre_reached(self.grid, true.x, true.y)
         if cell is not None and self.grid.is_reachable(cell):
             self.cleaned.add(cell)
-        watch_tilt = not self.executor.in_error_state
         recovering = self.executor.mode is ExecutorMode.ERROR_TREE
-        verdict = self.observer.update(
+        verdict = self.referee.update(
             self.sim,
             goal_active=self.executor.goal_active,
-            watch_tilt=watch_tilt,
+            watch_tilt=not self.executor.in_error_state,
             moved_counts_m=RECOVERY_PROGRESS_M if recovering else None,
         )
         if verdict is not None:
@@ -455,7 +273,7 @@ class Run:
         """Observe, detect, respond (before the executor ticks, so latency is 0 ticks)."""
         ctl, bank = self.recovery, self.detector_bank
         assert ctl is not None and bank is not None
-        self._refresh_moved_cables()
+        self.truth.refresh_if_moved()
         obs = Observation.read(
             self.sim, self.grid, tick=self.ticks, planned_cells=self.executor.planned_cells()
         )
@@ -489,51 +307,6 @@ class Run:
         self.interventions = report["interventions"]
         self.detections = report["detections"]
         self._records_dirty = False
-
-    def _keep_clear_cells(self) -> frozenset[Cell]:
-        return self.recovery.keep_clear_cells() if self.recovery is not None else frozenset()
-
-    def _injected_anomalies(self) -> list[InjectedAnomaly]:
-        """What the oracle detectors are told ("detection": "oracle" only): each threshold's
-        doorway cells, each cable's cells from its live vertices."""
-        if self.scenario.detection != "oracle":
-            return []
-        out = []
-        for active in self.sim.anomalies():
-            spec = active.spec
-            if isinstance(spec, DoorThreshold):
-                door = doorway_of(self.grid, tuple(spec.cell), self._doorways)
-                cells = door.cells if door is not None else (tuple(spec.cell),)
-                out.append(InjectedAnomaly(f"doorway:{active.id}", Cause.DOORWAY_BOUNDARY, cells))
-            elif isinstance(spec, Cable):
-                if active.vertices is not None:
-                    self._cable_vertices[active.id] = active.vertices
-                    cable_cells = cells_along(self.grid, active.vertices)
-                else:
-                    cable_cells = frozenset(spec.cells)
-                out.append(InjectedAnomaly(f"cable:{active.id}", Cause.CABLE, cable_cells))
-        return out
-
-    def _tell_oracles(self) -> None:
-        bank = self.detector_bank
-        if bank is None:
-            return
-        anomalies = self._injected_anomalies()
-        for cause in (Cause.DOORWAY_BOUNDARY, Cause.CABLE):
-            oracle = bank.oracle(cause)
-            if oracle is not None:
-                oracle.set_anomalies(anomalies)
-
-    def _refresh_moved_cables(self) -> None:
-        if not self._cable_vertices or self.scenario.detection != "oracle":
-            return
-        for active in self.sim.anomalies():
-            old = self._cable_vertices.get(active.id)
-            if old is None or active.vertices is None or old.shape != active.vertices.shape:
-                continue
-            if float(np.max(np.abs(active.vertices[:, :2] - old[:, :2]))) >= CABLE_MOVED_M:
-                self._tell_oracles()
-                return
 
     def inject_detection(self, cause: str, cells: Any = None) -> dict[str, Any]:
         """Command: the fake-detection publisher. The detection enters the detector bank's
@@ -577,77 +350,96 @@ class Run:
 
     def _on_acknowledged(self, intervention: Intervention) -> None:
         """Make the person's help real: they set the robot down upright where it stands (this
-        ends a flip and pulls a cable out of the brush); for a cable they also take the cable
-        away, so the run does not meet it again."""
+        ends a flip and pulls a cable out of the brush); an anomaly the person is asked about
+        and can carry away (a cable) goes with them, so the run does not meet it again."""
         self.sim.right_robot()
-        self.observer.reset_progress()
-        for item in self._scheduled:
-            if item.entry.type == "flip" and item.sim_id is not None and item.sim_id >= 0:
-                item.sim_id = -1  # right_robot ended the flip
+        self.referee.reset_progress()
+        for item in self.schedule.active():
+            if ANOMALY_KINDS[item.entry.type].ends_when_righted:
+                self.schedule.end(item)  # right_robot ended it
         ctl = self.recovery
         record = None
         if ctl is not None:
             record = next((r for r in ctl.responses if r.id == intervention.response_id), None)
-        if record is not None and record.detection.cause is Cause.CABLE:
-            anomaly_id = record.detection.anomaly_id or ""
-            kind, _, sim_id = anomaly_id.partition(":")
-            if kind == "cable" and sim_id.isdigit():
+        if record is not None:
+            kind_name, _, sim_id = (record.detection.anomaly_id or "").partition(":")
+            kind = ANOMALY_KINDS.get(kind_name)
+            if (
+                kind is not None
+                and kind.removed_by_person
+                and record.detection.cause is Cause(kind.cause)
+                and sim_id.isdigit()
+            ):
                 self.remove_anomaly(int(sim_id))
-        self._refresh_anomalies()
+
+    # -- anomalies ---------------------------------------------------------------------------
 
     def _add_due_anomalies(self) -> None:
         now = self.sim.sim_time
-        for item in self._scheduled:
-            if item.sim_id is None and (item.entry.at_s is None or now >= item.entry.at_s - 1e-9):
-                try:
-                    item.sim_id = self._add_to_sim(item.entry)
-                except ValueError as exc:
-                    if item.entry.at_s is None or now == 0.0:
-                        raise ScenarioError(f"scenario: anomalies[{item.index}]: {exc}") from None
-                    # A timed anomaly that cannot be placed now (the robot stands on it) waits.
-                    continue
-                # Summaries list what has a sim id, so refresh once the id is recorded.
-                self._refresh_anomalies()
+        for item in self.schedule.due(now):
+            try:
+                self._add_to_sim(item)
+            except ValueError as exc:
+                if item.entry.at_s is None or now == 0.0:
+                    raise ScenarioError(f"scenario: anomalies[{item.index}]: {exc}") from None
+                # A timed anomaly that cannot be placed now (the robot stands on it) waits.
+                continue
 
-    def _add_to_sim(self, entry: AnomalyEntry) -> int:
-        spec: AnomalySpec
-        if entry.type == "doorway":
-            kwargs = {} if entry.height_m is None else {"height_m": entry.height_m}
-            spec = DoorThreshold(cell=entry.cells[0], **kwargs)
-        elif entry.type == "cable":
-            spec = Cable(cells=entry.cells)
-        else:
-            spec = Flip(direction=entry.direction)
-        sim_id = self.sim.add_anomaly(spec)
-        self._tell_oracles()
+    def _add_to_sim(self, item: ScheduledAnomaly) -> int:
+        kind = ANOMALY_KINDS[item.entry.type]
+        sim_id = self.sim.add_anomaly(kind.sim_spec(item.entry))
+        cells = kind.covered_cells(self.kinds, item.entry)
+        self.schedule.activate(item, sim_id, self.sim.sim_time, cells)
+        self.truth.tell_oracles()
         self._publish_event(
-            AnomalyChanged, anomaly=entry.type, action="added", cells=tuple(entry.cells)
+            AnomalyChanged, anomaly=kind.name, action="added", cells=tuple(item.entry.cells)
         )
         return sim_id
 
-    def add_anomaly(self, entry: AnomalyEntry) -> int:
-        """Command: put an anomaly in the world now; returns its sim id."""
-        item = _Scheduled(len(self._scheduled), entry)
-        item.sim_id = self._add_to_sim(entry)
-        self._scheduled.append(item)
-        self._refresh_anomalies()
-        return item.sim_id
+    def add_anomaly(
+        self, entry: AnomalyEntry, auto_placed: bool = False, reason: str = ""
+    ) -> int:
+        """Command: put an anomaly in the world now; returns its sim id. Raises ValueError (the
+        world unchanged) when the simulator refuses it."""
+        if entry.type not in ANOMALY_KINDS:
+            raise ValueError(f"unknown anomaly type {entry.type!r}")
+        item = self.schedule.append(entry)
+        item.auto_placed, item.reason = auto_placed, reason
+        try:
+            return self._add_to_sim(item)
+        except ValueError:
+            self.schedule.items.remove(item)
+            raise
+
+    def place_on_route(self, kind_name: str) -> tuple[int, Any]:
+        """Command: choose where on the remaining route the robot will meet an anomaly of the
+        kind, and add it, in one owner-thread step (so the route it was chosen on is the route
+        the robot is following). Returns (sim id, the kind's Placement)."""
+        kind = ANOMALY_KINDS[kind_name]
+        where = kind.place_on_route(self.kinds, self._snapshots.route_ahead(limit=None))
+        try:
+            sim_id = self.add_anomaly(where.entry, auto_placed=True, reason=where.reason)
+        except ValueError as exc:
+            field = kind.cells_key or "type"
+            raise PlacementError(f"{field}: {exc}", field=field) from None
+        return sim_id, where
 
     def remove_anomaly(self, sim_id: int) -> None:
         """Command: take an anomaly out of the world."""
         self.sim.remove_anomaly(sim_id)
-        self._cable_vertices.pop(sim_id, None)
-        self._tell_oracles()
-        for item in self._scheduled:
-            if item.sim_id == sim_id:
-                self._publish_event(
-                    AnomalyChanged,
-                    anomaly=item.entry.type,
-                    action="removed",
-                    cells=tuple(item.entry.cells),
-                )
-                item.sim_id = -1
-        self._refresh_anomalies()
+        item = self.schedule.by_sim_id(sim_id)
+        if item is not None:
+            self.schedule.end(item)
+        self.truth.tell_oracles()
+        if item is not None:
+            self._publish_event(
+                AnomalyChanged,
+                anomaly=item.entry.type,
+                action="removed",
+                cells=tuple(item.entry.cells),
+            )
+
+    # -- state -----------------------------------------------------------------------------
 
     def pause(self) -> RunState:
         if self.state in (RunState.CLEANING, RunState.RETURNING):
@@ -669,8 +461,6 @@ class Run:
                 Verdict(FailureReason.STUCK, self.sim.sim_time, self._cell(), "stopped by command")
             )
         return self.state
-
-    # -- state -----------------------------------------------------------------------------
 
     def _cell(self) -> Cell:
         p = self.sim.true_pose()
@@ -729,7 +519,7 @@ class Run:
             failure_reason=result.failure_reason.value,
             coverage=result.coverage,
         )
-        self._finished.set()
+        self._finished_event.set()
 
     def result(self) -> RunResult:
         return RunResult(
@@ -747,71 +537,14 @@ class Run:
             detail=self.detail,
         )
 
-    # -- ground truth for labels and snapshots -----------------------------------------------
-
-    def _anomaly_cells(self) -> list[AnomalyCells]:
-        """Ground truth for the observer's failure label only (where anomalies are now)."""
-        out = []
-        for active in self.sim.anomalies():
-            spec = active.spec
-            if isinstance(spec, DoorThreshold):
-                door = doorway_of(self.grid, tuple(spec.cell), self._doorways)
-                cells = door.cells if door is not None else (tuple(spec.cell),)
-                out.append(AnomalyCells("doorway", tuple(cells)))
-            elif isinstance(spec, Cable):
-                cells = set(spec.cells)
-                if active.vertices is not None:
-                    for x, y, _ in active.vertices:
-                        cells.add(self.grid.world_to_cell(float(x), float(y)))
-                out.append(AnomalyCells("cable", tuple(sorted(cells))))
-        return out
-
-    def _refresh_anomalies(self) -> None:
-        summaries = []
-        for item in self._scheduled:
-            if item.sim_id is not None and item.sim_id >= 0:
-                summaries.append(
-                    {
-                        "id": item.sim_id,
-                        "type": item.entry.type,
-                        "cells": [list(c) for c in item.entry.cells],
-                    }
-                )
-        self._anomaly_summaries = tuple(summaries)
-
     def _publish_event(self, event_type: type, **fields: Any) -> None:
         self.bus.publish(
             event_type(sim_time=self.sim.sim_time, wall_time=self._wall_clock(), **fields)
         )
 
-    def _make_snapshot(self) -> RunSnapshot:
-        pose = self.sim.true_pose()
-        executor = self.executor
-        return RunSnapshot(
-            sim_time=self.sim.sim_time,
-            wall_time=self._wall_clock(),
-            state=self.state,
-            detail=self.detail,
-            pose=(pose.x, pose.y, pose.yaw),
-            command=executor.motion.command,
-            tilt=self.sim.tilt(),
-            coverage=self.coverage,
-            cleaned_cells=len(self.cleaned),
-            reachable_cells=self.grid.reachable_count,
-            active_tree=executor.active_tree_name,
-            nodes=tuple(executor.node_statuses()),
-            carrot=executor.motion.carrot(),
-            anomalies=self._anomaly_summaries,
-            failure_reason=self.failure_reason,
-            executor_mode=executor.mode.value,
-            pending_interventions=tuple(i for i in self.interventions if i["acked_at"] is None),
-            interventions=tuple(self.interventions),
-            recoveries=tuple(self.recoveries),
-        )
-
     def _publish_snapshot(self) -> None:
         # One reference assignment: readers on other threads see an old or a new snapshot.
-        self.snapshot = self._make_snapshot()
+        self.snapshot = self._snapshots.build()
 
 
 def run_scenario(scenario: Scenario, **kwargs: Any) -> RunResult:

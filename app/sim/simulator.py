@@ -27,11 +27,14 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from app.anomalies.cable import Cable, cable_polyline, validate_cable
+from app.anomalies.doorway import DoorThreshold, threshold_strip, validate_threshold
+from app.anomalies.flip import Flip, validate_flip
 from app.maps import GridMap
 from app.pipeline.robot_io import Contacts, ImuReading, LidarScan, Pose2D
 from app.sim import anomalies as anomaly_geometry
 from app.sim import constants as names
-from app.sim.anomalies import ActiveAnomaly, AnomalySpec, Cable, DoorThreshold, Flip
+from app.sim.anomalies import ActiveAnomaly, AnomalySpec
 from app.sim.robot import VacuumParams, add_vacuum
 from app.sim.world import WallBox, add_world, wall_boxes
 
@@ -418,14 +421,15 @@ class Simulator:
     def add_anomaly(self, spec: AnomalySpec) -> int:
         """Insert an anomaly now; returns its id. Raises ValueError (sim unchanged) on bad input."""
         anomaly_id = self._next_id
-        if isinstance(spec, DoorThreshold):
-            record = self._add_threshold(anomaly_id, spec)
-        elif isinstance(spec, Cable):
-            record = self._add_cable(anomaly_id, spec)
-        elif isinstance(spec, Flip):
-            record = self._add_flip(anomaly_id, spec)
-        else:
+        builders = {
+            DoorThreshold: self._add_threshold,
+            Cable: self._add_cable,
+            Flip: self._add_flip,
+        }
+        build = builders.get(type(spec))
+        if build is None:
             raise ValueError(f"unknown anomaly spec {spec!r}")
+        record = build(anomaly_id, spec)  # type: ignore[operator]
         self._next_id += 1
         self._records[anomaly_id] = record
         return anomaly_id
@@ -567,8 +571,8 @@ class Simulator:
             raise ValueError(f"{what}: the robot stands on it ({gap:.2f} m from the robot centre)")
 
     def _add_threshold(self, anomaly_id: int, spec: DoorThreshold) -> _Record:
-        door = anomaly_geometry.validate_threshold(self.grid, spec)
-        strip = anomaly_geometry.threshold_strip(self.grid, door)
+        door = validate_threshold(self.grid, spec)
+        strip = threshold_strip(self.grid, door)
         self._robot_clearance(np.asarray(strip.endpoints()), spec.base_m / 2, "door threshold")
         body_name = names.THRESHOLD_BODY.format(id=anomaly_id)
         body = self._spec.worldbody.add_body(
@@ -601,8 +605,8 @@ class Simulator:
         return _Record(active=active, body_names=(body_name,), mesh_names=meshes)
 
     def _add_cable(self, anomaly_id: int, spec: Cable) -> _Record:
-        anomaly_geometry.validate_cable(self.grid, spec)
-        path = anomaly_geometry.cable_polyline(self.grid, spec.cells)
+        validate_cable(self.grid, spec)
+        path = cable_polyline(self.grid, spec.cells)
         self._robot_clearance(path, spec.diameter_m / 2, "cable")
         points = anomaly_geometry.resample_polyline(path, 0.1)
         vertices = np.column_stack([points, np.full(len(points), spec.diameter_m / 2 + 0.0005)])
@@ -626,7 +630,7 @@ class Simulator:
         )
 
     def _add_flip(self, anomaly_id: int, spec: Flip) -> _Record:
-        anomaly_geometry.validate_flip(spec)
+        validate_flip(spec)
         heading = self._rotation()[:, 0].copy()
         heading[2] = 0.0
         heading /= max(float(np.linalg.norm(heading)), 1e-9)

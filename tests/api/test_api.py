@@ -116,6 +116,7 @@ def test_openapi_documents_every_route(client):
         "/api/runs/current/tree",
         "/api/interventions/{intervention_id}/ack",
         "/api/fmea",
+        "/api/anomaly-kinds",
     } <= paths
 
 

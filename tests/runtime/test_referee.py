@@ -1,11 +1,11 @@
-"""Observer: no-progress watch, tilt, labels from anomaly cells, timeout."""
+"""Referee: no-progress watch, tilt, labels from anomaly cells, timeout."""
 
 from __future__ import annotations
 
 from app.maps import GridMap
 from app.pipeline.kinematic import KinematicRobot
 from app.pipeline.robot_io import Pose2D
-from app.runtime.referee import AnomalyCells, FailureReason, Observer, tilt_of
+from app.runtime.referee import AnomalyCells, FailureReason, Referee, tilt_of
 
 GRID = GridMap.from_text("########\n#......#\n#..D...#\n#......#\n########")
 
@@ -27,7 +27,7 @@ def test_tilt_of_quaternion():
 
 def test_no_progress_for_20_s_with_a_goal_is_stuck():
     robot = KinematicRobot(GRID)
-    observer = Observer(GRID)
+    observer = Referee(GRID)
     assert watch(observer, robot, 19.0) is None
     verdict = watch(observer, robot, 2.0)
     assert verdict is not None and verdict.reason is FailureReason.STUCK
@@ -36,7 +36,7 @@ def test_no_progress_for_20_s_with_a_goal_is_stuck():
 
 def test_no_clock_without_a_goal_and_moving_is_progress():
     robot = KinematicRobot(GRID)
-    observer = Observer(GRID)
+    observer = Referee(GRID)
     assert watch(observer, robot, 40.0, goal_active=False) is None
     x, y = GRID.cell_to_world((2, 1))
     robot.place(Pose2D(x, y, 0.0))
@@ -45,36 +45,36 @@ def test_no_clock_without_a_goal_and_moving_is_progress():
 
 
 def test_labels_use_the_anomaly_cells():
-    cells = [AnomalyCells("doorway", ((1, 4),))]
-    observer = Observer(GRID, anomaly_cells=lambda: cells)
+    cells = [AnomalyCells(FailureReason.STUCK_ON_DOORWAY, ((1, 4),))]
+    observer = Referee(GRID, anomaly_cells=lambda: cells)
     verdict = watch(observer, KinematicRobot(GRID), 21.0)
     assert verdict.reason is FailureReason.STUCK_ON_DOORWAY
-    cells = [AnomalyCells("cable", ((3, 2), (3, 3)))]
-    observer = Observer(GRID, anomaly_cells=lambda: cells)
+    cells = [AnomalyCells(FailureReason.STUCK_ON_CABLE, ((3, 2), (3, 3)))]
+    observer = Referee(GRID, anomaly_cells=lambda: cells)
     assert watch(observer, KinematicRobot(GRID), 21.0).reason is FailureReason.STUCK_ON_CABLE
-    cells = [AnomalyCells("cable", ((1, 6),))]
-    observer = Observer(GRID, anomaly_cells=lambda: cells)
+    cells = [AnomalyCells(FailureReason.STUCK_ON_CABLE, ((1, 6),))]
+    observer = Referee(GRID, anomaly_cells=lambda: cells)
     assert watch(observer, KinematicRobot(GRID), 21.0).reason is FailureReason.STUCK
 
 
 def test_tilt_or_no_wheels_is_wheels_off_ground_after_half_a_second():
     robot = KinematicRobot(GRID)
-    observer = Observer(GRID)
+    observer = Referee(GRID)
     robot.tilt = 0.3
     assert watch(observer, robot, 2.0) is None
     robot.tilt = 0.5
     verdict = watch(observer, robot, 1.0)
     assert verdict.reason is FailureReason.WHEELS_OFF_GROUND and verdict.sim_time >= 2.5
     robot = KinematicRobot(GRID)
-    observer = Observer(GRID)
+    observer = Referee(GRID)
     robot.wheels_on_floor = (False, False)
     assert watch(observer, robot, 1.0).reason is FailureReason.WHEELS_OFF_GROUND
     # Upright but beached on a threshold: stuck on the doorway.
-    observer = Observer(GRID, anomaly_cells=lambda: [AnomalyCells("doorway", ((2, 3),))])
+    observer = Referee(GRID, anomaly_cells=lambda: [AnomalyCells(FailureReason.STUCK_ON_DOORWAY, ((2, 3),))])
     assert watch(observer, robot, 1.0).reason is FailureReason.STUCK_ON_DOORWAY
 
 
 def test_timeout():
-    observer = Observer(GRID, max_sim_s=5.0)
+    observer = Referee(GRID, max_sim_s=5.0)
     verdict = watch(observer, KinematicRobot(GRID), 6.0, goal_active=False)
     assert verdict.reason is FailureReason.TIMEOUT

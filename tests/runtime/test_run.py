@@ -13,7 +13,8 @@ import pytest
 from app import run_cli
 from app.runtime import Run, RunState
 from app.runtime.referee import FailureReason
-from app.scenario import AnomalyEntry, Scenario
+from app.anomalies import AnomalyEntry
+from app.scenario import Scenario
 
 TWO_ROOMS = """
 ############
@@ -150,14 +151,16 @@ def test_an_added_anomaly_is_in_the_next_snapshot(map_path):
     r = Run(scenario)
     r.tick()
     assert r.snapshot.anomalies == ()
-    sim_id = r.add_anomaly(AnomalyEntry("cable", cells=((3, 8), (4, 8))))
+    sim_id = r.add_anomaly(AnomalyEntry.make("cable", ((3, 8), (4, 8))))
     r.tick()
-    assert [a["id"] for a in r.snapshot.anomalies] == [sim_id]
-    assert r.snapshot.anomalies[0]["cells"] == [[3, 8], [4, 8]]
+    assert [a.id for a in r.snapshot.anomalies] == [sim_id]
+    assert r.snapshot.anomalies[0].cells == ((3, 8), (4, 8))
+    (line,) = r.snapshot.anomalies[0].drawing.polylines  # the live cable shape
+    assert len(line) > 2
     timed = Run(Scenario.from_dict({"map": map_path, "pipeline": False, "anomalies": [
         {"type": "cable", "cells": [[3, 8], [4, 8]]}]}))  # fmt: skip
     timed.tick()
-    assert [a["type"] for a in timed.snapshot.anomalies] == ["cable"]
+    assert [a.type for a in timed.snapshot.anomalies] == ["cable"]
 
 
 def test_a_command_answered_is_already_in_the_snapshot(map_path):
@@ -167,11 +170,11 @@ def test_a_command_answered_is_already_in_the_snapshot(map_path):
     r.start(speed=1.0)
     try:
         for _ in range(20):
-            sim_id = r.submit("add_anomaly", AnomalyEntry("cable", cells=((3, 8), (4, 8))))
+            sim_id = r.submit("add_anomaly", AnomalyEntry.make("cable", ((3, 8), (4, 8))))
             sim_id = sim_id.result(timeout=10)
-            assert sim_id in [a["id"] for a in r.snapshot.anomalies]
+            assert sim_id in [a.id for a in r.snapshot.anomalies]
             r.submit("remove_anomaly", sim_id).result(timeout=10)
-            assert sim_id not in [a["id"] for a in r.snapshot.anomalies]
+            assert sim_id not in [a.id for a in r.snapshot.anomalies]
         r.submit("pause").result(timeout=10)
         assert r.snapshot.state is RunState.PAUSED
     finally:

@@ -152,16 +152,16 @@ def test_ack_and_inject_detection_commands(map_path):
     assert injected.result(timeout=1) == {"cause": "shear_cliff", "cells": [[3, 3]]}
     assert run.snapshot.detail == "awaiting_intervention"
     (pending,) = run.snapshot.pending_interventions
-    assert "No responder for solution 'retreat_and_navigate_around'" in pending["message"]
+    assert "No responder for solution 'retreat_and_navigate_around'" in pending.message
     assert run.recoveries[0]["outcome"] == "no_responder"
     assert run.detections[0]["source"] == "injected"
-    unknown = run.submit("ack", pending["id"] + 7)
+    unknown = run.submit("ack", pending.id + 7)
     run.tick()
     assert isinstance(unknown.exception(timeout=1), InterventionNotFound)
-    acked = run.submit("ack", pending["id"])
+    acked = run.submit("ack", pending.id)
     run.tick()
     assert acked.result(timeout=1)["acked_by"] == "person"
-    again = run.submit("ack", pending["id"])
+    again = run.submit("ack", pending.id)
     run.tick()
     assert isinstance(again.exception(timeout=1), InterventionAlreadyAcknowledged)
     run.tick()

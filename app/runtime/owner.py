@@ -1,0 +1,125 @@
+"""The owner thread and its command queue: the one thread that steps a run.
+
+MuJoCo kills the process when MjData is touched mid-step, so exactly one thread steps a run:
+either the caller's (headless, flat out) or an `OwnerThread` paced to speed x real time. Other
+threads `submit()` a command to the `CommandQueue` and wait on the future it returns; the owner
+drains the queue at the start of each tick.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import Future
+from typing import Any
+
+CommandHandler = Callable[..., Any]
+
+
+class CommandQueue:
+    """Named commands other threads submit and the owner thread runs between ticks."""
+
+    def __init__(self) -> None:
+        self._queue: queue.Queue[tuple[str, tuple[Any, ...], Future[Any]]] = queue.Queue()
+        self._handlers: dict[str, CommandHandler] = {}
+
+    def register(self, name: str, handler: CommandHandler) -> None:
+        self._handlers[name] = handler
+
+    def submit(self, name: str, *args: Any) -> Future[Any]:
+        """Queue a command; the future holds the handler's result or its exception."""
+        future: Future[Any] = Future()
+        if name not in self._handlers:
+            future.set_exception(KeyError(f"unknown command {name!r}"))
+            return future
+        self._queue.put((name, args, future))
+        return future
+
+    def drain(self, after_each: Callable[[], None]) -> None:
+        """Run every queued command (owner thread only); `after_each` runs before a command's
+        future is resolved, so whoever waits on it reads the command's effect."""
+        while True:
+            try:
+                name, args, future = self._queue.get_nowait()
+            except queue.Empty:
+                return
+            if not future.set_running_or_notify_cancel():
+                continue
+            try:
+                result = self._handlers[name](*args)
+            except Exception as exc:  # the caller sees it through the future
+                future.set_exception(exc)
+                continue
+            after_each()
+            future.set_result(result)
+
+
+class OwnerThread:
+    """Steps a run on its own thread, paced to `speed` x real time (None = flat out)."""
+
+    def __init__(
+        self,
+        tick: Callable[[], None],
+        *,
+        sim_time: Callable[[], float],
+        done: Callable[[], bool],
+        paused: Callable[[], bool],
+        on_exit: Callable[[], None],
+    ) -> None:
+        self._tick, self._sim_time, self._done = tick, sim_time, done
+        self._paused, self._on_exit = paused, on_exit
+        self.speed: float | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None
+
+    def start(self, speed: float | None) -> None:
+        if self._thread is not None:
+            return
+        self.speed = speed
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._main, name="run-owner", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop stepping and wait for the thread (the run stays where it is)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+
+    def _main(self) -> None:
+        wall0, sim0 = time.perf_counter(), self._sim_time()
+        while not self._stop.is_set() and not self._done():
+            self._tick()
+            speed = self.speed
+            if speed is not None and speed > 0:
+                ahead = (self._sim_time() - sim0) / speed - (time.perf_counter() - wall0)
+                if ahead > 0:
+                    time.sleep(min(ahead, 0.1))
+            if self._paused():
+                time.sleep(0.01)
+                wall0, sim0 = time.perf_counter(), self._sim_time()
+        self._on_exit()
+
+
+class RateMeter:
+    """Sim seconds per wall second, over windows of `window_s` wall seconds."""
+
+    def __init__(self, window_s: float = 0.5) -> None:
+        self.window_s = window_s
+        self._wall = time.perf_counter()
+        self._sim = 0.0
+        self.rate = 0.0
+
+    def update(self, sim_time: float) -> float:
+        now = time.perf_counter()
+        if now - self._wall >= self.window_s:
+            self.rate = (sim_time - self._sim) / (now - self._wall)
+            self._wall, self._sim = now, sim_time
+        return self.rate
