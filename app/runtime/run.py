@@ -396,9 +396,7 @@ class Run:
         )
         return sim_id
 
-    def add_anomaly(
-        self, entry: AnomalyEntry, auto_placed: bool = False, reason: str = ""
-    ) -> int:
+    def add_anomaly(self, entry: AnomalyEntry, auto_placed: bool = False, reason: str = "") -> int:
         """Command: put an anomaly in the world now; returns its sim id. Raises ValueError (the
         world unchanged) when the simulator refuses it."""
         if entry.type not in ANOMALY_KINDS:

@@ -186,7 +186,7 @@ def test_run_at_max_speed_docks_and_records_coverage(client):
     assert run["map_name"] == "two_rooms" and run["map"].endswith("two_rooms.txt")
     done = wait_for(client, lambda s: s["state"] in ("docked", "error"), timeout=30)
     assert done["state"] == "docked", done["detail"]
-    assert done["coverage"] > 0.8 and done["cleaned_cells"] == len(done["cleaned"])
+    assert done["coverage"] == 1.0 and done["cleaned_cells"] == len(done["cleaned"])
     summary = client.get(f"/api/runs/{run['id']}").json()
     assert summary["state"] == "docked" and summary["coverage"] == pytest.approx(done["coverage"])
     assert_error(client.post("/api/runs/current/anomalies", json={"type": "flip"}), 409, None)

@@ -39,9 +39,7 @@ def test_a_headless_run_reads_the_table_the_environment_names(tmp_path, monkeypa
     assert pending.message == MESSAGE
 
 
-def test_the_api_lists_and_runs_with_the_table_of_its_settings(
-    tmp_path, serve, settings_for_tests
-):
+def test_the_api_lists_and_runs_with_the_table_of_its_settings(tmp_path, serve, settings_for_tests):
     settings = settings_for_tests(fmea_path=edited_table(tmp_path))
     with serve(settings) as base, httpx.Client(base_url=base, timeout=30) as client:
         rows = {r["cause"]: r for r in client.get("/api/fmea").json()}

@@ -70,7 +70,9 @@ def test_tilt_or_no_wheels_is_wheels_off_ground_after_half_a_second():
     robot.wheels_on_floor = (False, False)
     assert watch(observer, robot, 1.0).reason is FailureReason.WHEELS_OFF_GROUND
     # Upright but beached on a threshold: stuck on the doorway.
-    observer = Referee(GRID, anomaly_cells=lambda: [AnomalyCells(FailureReason.STUCK_ON_DOORWAY, ((2, 3),))])
+    observer = Referee(
+        GRID, anomaly_cells=lambda: [AnomalyCells(FailureReason.STUCK_ON_DOORWAY, ((2, 3),))]
+    )
     assert watch(observer, robot, 1.0).reason is FailureReason.STUCK_ON_DOORWAY
 
 

@@ -44,13 +44,38 @@ def make_run(map_path, anomalies, **kwargs) -> Run:
     )
 
 
+TICK_S = 0.05
+
+
 def run_watching(run: Run) -> tuple[dict, set[str]]:
-    """Run to the end; return the result JSON and every snapshot detail seen."""
+    """Run to the end; return the result JSON (with `timeline`: per tick the sim time, the
+    ground-truth tilt, the tree the snapshot shows and its node count) and every snapshot
+    detail seen."""
     details: set[str] = set()
+    timeline: list[tuple[float, float, str | None, int]] = []
     while not run.finished:
         run.tick()
         details.add(run.snapshot.detail)
-    return run.result().to_dict(), details
+        snap = run.snapshot
+        timeline.append((snap.sim_time, run.sim.tilt(), snap.active_tree, len(snap.nodes)))
+    result = run.result().to_dict()
+    result["timeline"] = timeline
+    return result, details
+
+
+def response_delays(result: dict) -> list[float]:
+    """For each recovery, the sim time from its detection to the first snapshot that shows its
+    tree running: measured from what readers saw, so a queued or late response shows."""
+    delays = []
+    for record in result["recoveries"]:
+        shown = next(
+            (t for t, _, tree, _ in result["timeline"]
+             if t >= record["detected_at"] and tree == record["tree"]),
+            None,
+        )  # fmt: skip
+        assert shown is not None, f"{record['tree']} never showed in a snapshot"
+        delays.append(shown - record["detected_at"])
+    return delays
 
 
 def assert_recovered(result: dict) -> None:
@@ -58,7 +83,10 @@ def assert_recovered(result: dict) -> None:
     assert result["coverage"] == 1.0
     assert result["recoveries"], "no recovery ran"
     assert all(r["outcome"] == "succeeded" for r in result["recoveries"])
-    assert all(r["latency_ticks"] <= 1 for r in result["recoveries"])
+    assert all(d <= TICK_S + 1e-6 for d in response_delays(result)), response_delays(result)
+    # Readers (the 3D view's tree panel, GET .../tree) see every node of whichever tree runs,
+    # recovery trees included.
+    assert all(nodes > 0 for _, _, tree, nodes in result["timeline"] if tree)
 
 
 @pytest.fixture(scope="module")
@@ -79,6 +107,9 @@ def test_flip_is_acknowledged_automatically_and_coverage_resumes(flip_run):
     (detection,) = result["detections"]
     assert detection["cause"] == "wheels_off_ground" and detection["handling"] == "responding"
     assert 15.0 < detection["sim_time"] < 15.5
+    # Detected on the first tick the true tilt passed the 0.4 rad rule, not later.
+    tipped = next(t for t, tilt, _, _ in result["timeline"] if tilt > 0.4)
+    assert detection["sim_time"] - tipped <= 1e-6
     assert "awaiting_intervention" in details
     kinds = [e.kind for e in run.bus.history()]
     for kind in ("detection", "fmea_match", "intervention_raised", "intervention_acked"):
@@ -90,7 +121,7 @@ def test_same_scenario_and_seed_give_the_same_json(map_path, flip_run):
     _, first, _ = flip_run
     second = make_run(map_path, [{"type": "flip", "at_s": 15}], auto_ack_s=20).run_to_end()
     a, b = dict(first), second.to_dict()
-    a.pop("wall_time_s")
+    a.pop("wall_time_s"), a.pop("timeline")
     b.pop("wall_time_s")
     assert a == b
 

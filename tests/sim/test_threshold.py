@@ -105,6 +105,6 @@ def test_robot_strands_on_the_default_threshold_at_shallow_angles(angle: int) ->
         and not all(r["wheels_on_floor"])  # type: ignore[call-overload]
         for r in results
     ]
-    assert sum(stranded) >= 7, results
+    assert sum(stranded) == 8, results
     # The tilt rule (0.4 rad) does not see it: the robot sits nearly level on the ridge.
     assert all(float(r["tilt"]) < 0.4 for r in results)  # type: ignore[arg-type]
