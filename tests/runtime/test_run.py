@@ -11,9 +11,9 @@ import json
 import pytest
 
 from app import run_cli
+from app.anomalies import AnomalyEntry
 from app.runtime import Run, RunState
 from app.runtime.referee import FailureReason
-from app.anomalies import AnomalyEntry
 from app.scenario import Scenario
 
 TWO_ROOMS = """
