@@ -23,10 +23,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from app.anomalies.doorway import threshold_strip  # noqa: E402
 from app.maps import GridMap, bundled_map_names, find_doorways, load_map  # noqa: E402
 from app.runtime import Run  # noqa: E402
 from app.scenario import Scenario  # noqa: E402
-from app.sim.anomalies import threshold_strip  # noqa: E402
 
 STRANDS_BELOW_DEG = 56.0
 """DESIGN.md section 4: the calibrated threshold strands the robot below about 56-60 degrees."""

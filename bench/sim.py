@@ -25,8 +25,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from app.anomalies.cable import Cable  # noqa: E402
 from app.maps import GridMap, bundled_map_names, load_map  # noqa: E402
-from app.sim.anomalies import Cable  # noqa: E402
 from app.sim.simulator import TIMESTEP, Simulator  # noqa: E402
 
 TICK_STEPS = 25

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from app.anomalies.cable import Cable
 from app.maps import GridMap
-from app.sim.anomalies import Cable
 from app.sim.simulator import Simulator
 
 ROOM = "\n".join(["############"] + ["#..........#"] * 3 + ["#D.........#"] + ["#..........#"] * 3)

@@ -8,9 +8,11 @@ import math
 import numpy as np
 import pytest
 
+from app.anomalies.cable import Cable
+from app.anomalies.doorway import DoorThreshold
+from app.anomalies.flip import Flip
 from app.maps import GridMap
 from app.pipeline.robot_io import RobotIO
-from app.sim.anomalies import Cable, DoorThreshold, Flip
 from app.sim.simulator import Simulator
 
 # A room above a wall with a two-cell door (cells (5, 4) and (5, 5)), a room below it.

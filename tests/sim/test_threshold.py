@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 
+from app.anomalies.doorway import DoorThreshold
 from app.maps import GridMap, find_doorways, tile_free
 from app.pipeline.robot_io import Pose2D
-from app.sim.anomalies import DoorThreshold
 from app.sim.simulator import Simulator
 
 CRUISE = 0.3
