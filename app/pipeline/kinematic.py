@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from app.geometry import wrap_angle
 from app.maps import GridMap
 from app.pipeline.robot_io import Contacts, ImuReading, LidarScan, Pose2D
 
@@ -36,8 +37,9 @@ class KinematicRobot:
             pose = Pose2D(x, y, 0.0)
         self._x, self._y, self._yaw = pose.x, pose.y, pose.yaw
         self.radius = radius
-        """Collision radius (m): a little under the 0.175 m body, since a cell is exactly one body
-        wide and the real robot scrapes past wall corners rather than stopping dead."""
+        """Collision radius (m): a little under the body's `ROBOT_RADIUS_M`, since a cell is
+        exactly one body wide and the real robot scrapes past wall corners rather than stopping
+        dead."""
         self.wheel_base = wheel_base
         self._v = 0.0
         self._w = 0.0
@@ -112,7 +114,7 @@ class KinematicRobot:
             yaw_mid = self._yaw + 0.5 * w * h
             nx = self._x + v * h * math.cos(yaw_mid)
             ny = self._y + v * h * math.sin(yaw_mid)
-            self._yaw = (self._yaw + w * h + math.pi) % (2 * math.pi) - math.pi
+            self._yaw = wrap_angle(self._yaw + w * h)
             if self._overlaps(nx, ny):
                 if not self._bumper:
                     self.bumps += 1

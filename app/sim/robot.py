@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from app.geometry import ROBOT_RADIUS_M
 from app.sim import constants as names
 
 
@@ -24,7 +25,7 @@ from app.sim import constants as names
 class VacuumParams:
     """Physical figures of the vacuum (SI units: metres, kilograms, newtons, seconds)."""
 
-    radius: float = 0.175
+    radius: float = ROBOT_RADIUS_M
     chassis_mass: float = 3.2
     # Centre of mass ahead of the axle so the caster carries about 4 N at rest.
     com_x: float = 0.018

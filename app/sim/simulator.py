@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from app.geometry import tilt_from_quat, wrap_angle
 from app.maps import GridMap
 from app.pipeline.robot_io import Contacts, ImuReading, LidarScan, Pose2D
 from app.sim import anomalies as anomaly_geometry
@@ -220,7 +221,7 @@ class Simulator:
         if self.pose_noise_std <= 0:
             return true
         dx, dy, dyaw = self._rng.normal(0.0, self.pose_noise_std, 3)
-        return Pose2D(true.x + dx, true.y + dy, _wrap(true.yaw + dyaw))
+        return Pose2D(true.x + dx, true.y + dy, wrap_angle(true.yaw + dyaw))
 
     def set_body_velocity(self, v: float, w: float) -> None:
         """Forward speed v (m/s) and yaw rate w (rad/s) via the differential-drive wheel speeds."""
@@ -332,8 +333,7 @@ class Simulator:
     def tilt(self) -> float:
         """Angle (rad) between the body z axis and world up: 0 upright, pi upside down."""
         quat = self.data.sensordata[self._ids.sensor[names.SENSOR_QUAT]]
-        qx, qy = float(quat[1]), float(quat[2])
-        return math.acos(float(np.clip(1.0 - 2.0 * (qx * qx + qy * qy), -1.0, 1.0)))
+        return tilt_from_quat((float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3])))
 
     def wheel_contacts(self) -> tuple[bool, bool]:
         """Whether each wheel (left, right) touches the floor or anything under it."""
@@ -692,7 +692,3 @@ class Simulator:
         self._jam_anchor = anchor
         self._jammed = True
         self._jam_cable = cable
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi

@@ -6,6 +6,7 @@ import math
 
 import pytest
 
+from app.geometry import ROBOT_RADIUS_M
 from app.maps import GridMap
 from app.pipeline.behaviour.instructions import InstructionKind, Move
 from app.pipeline.detection.detectors import Cause, Detection
@@ -63,7 +64,7 @@ def test_figure_4_7_b_push_towards_the_smaller_area():
     assert plan.line == tuple((17, c) for c in range(3, 8))
     # From row 17 to the wall row 22 is 5 cells; the rim stops 3 cm short of the wall.
     assert plan.depth_cells == 5
-    assert plan.distance_m == pytest.approx(4.5 * 0.35 - 0.175 - 0.03)
+    assert plan.distance_m == pytest.approx(4.5 * 0.35 - ROBOT_RADIUS_M - 0.03)
 
 
 def test_push_direction_prefers_a_nearer_cleaned_area():
@@ -75,7 +76,7 @@ def test_push_direction_prefers_a_nearer_cleaned_area():
     assert plan.push is Move.UP and plan.target == "cleaned"
     assert plan.gap_cells == (1, 1, 1, 1, 1)
     assert plan.line == tuple((19, c) for c in range(3, 8))
-    assert plan.distance_m == pytest.approx(2.5 * 0.35 - 0.175 + 0.05)
+    assert plan.distance_m == pytest.approx(2.5 * 0.35 - ROBOT_RADIUS_M + 0.05)
 
 
 def test_a_cable_along_a_wall_is_pushed_against_it_from_the_open_side():
@@ -85,7 +86,7 @@ def test_a_cable_along_a_wall_is_pushed_against_it_from_the_open_side():
     assert side.face is Move.UP
     plan = choose_push(grid, cable, side, robot_cell=(1, 3))
     assert plan.push is Move.DOWN and plan.target == "wall" and plan.area == 0
-    assert plan.distance_m == pytest.approx(1.5 * 0.35 - 0.175 - 0.03)
+    assert plan.distance_m == pytest.approx(1.5 * 0.35 - ROBOT_RADIUS_M - 0.03)
 
 
 def test_no_accessible_side_is_a_response_error():

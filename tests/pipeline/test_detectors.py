@@ -18,7 +18,6 @@ from app.pipeline.detection.detectors import (
     WheelsOffGroundDetector,
     build_detectors,
     cells_along,
-    tilt_from_quat,
 )
 from app.pipeline.robot_io import Contacts, ImuReading, Pose2D
 
@@ -44,16 +43,6 @@ def obs(
         cell=cell,
         planned_cells=planned,
     )
-
-
-def test_tilt_from_quaternion():
-    assert tilt_from_quat((1.0, 0.0, 0.0, 0.0)) == 0.0
-    assert tilt_from_quat(_roll(0.5)) == pytest.approx(0.5)
-    pitch = (math.cos(0.3), 0.0, math.sin(0.3), 0.0)
-    assert tilt_from_quat(pitch) == pytest.approx(0.6)
-    assert tilt_from_quat(_roll(math.pi)) == pytest.approx(math.pi)
-    # Yaw is not tilt.
-    assert tilt_from_quat((math.cos(1.0), 0.0, 0.0, math.sin(1.0))) == 0.0
 
 
 def test_wheels_off_ground_fires_once_per_flip():

@@ -21,10 +21,11 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
+from app.geometry import ROBOT_RADIUS_M, wrap_angle
 from app.maps import GridMap
 from app.pipeline.behaviour import blackboard as keys
 from app.pipeline.behaviour.instructions import Cell, Instruction, InstructionKind
-from app.pipeline.control.follower import GoalStatus, MotionController, wrap_angle
+from app.pipeline.control.follower import GoalStatus, MotionController
 from app.pipeline.robot_io import RobotIO
 
 RoutePlanner = Callable[[Cell, frozenset[Cell]], list[Instruction]]
@@ -347,8 +348,12 @@ class FaceClosestWall(_GoalBehaviour):
 
 
 def _range_at(ranges: np.ndarray, angles: np.ndarray, bearing: float, half_width: float) -> float:
-    """Shortest lidar range within `half_width` rad of `bearing` (body frame)."""
-    diff = np.abs((angles - bearing + math.pi) % (2 * math.pi) - math.pi)
+    """Shortest lidar range within `half_width` rad of `bearing` (body frame).
+
+    Ranges are measured from the robot's centre; callers add ROBOT_RADIUS_M to a distance they
+    mean from the body's rim.
+    """
+    diff = np.abs(wrap_angle(angles - bearing))
     sector = ranges[diff <= half_width]
     return float(sector.min()) if sector.size else math.inf
 
@@ -394,7 +399,7 @@ class MoveTowardsObs(_GoalBehaviour):
             self._goal_id = ctx.motion.drive(self.max_travel_m, self.speed)
         scan = ctx.robot.lidar()
         front = _range_at(scan.ranges, scan.angles, 0.0, math.radians(10))
-        if front <= self.stop_distance + _body_radius():
+        if front <= self.stop_distance + ROBOT_RADIUS_M:
             ctx.motion.cancel()
             self._goal_id = None
             return Status.SUCCESS
@@ -403,11 +408,6 @@ class MoveTowardsObs(_GoalBehaviour):
             self.feedback_message = "no obstacle within reach"
             return Status.FAILURE
         return status
-
-
-def _body_radius() -> float:
-    # Lidar ranges are measured from the robot centre; distances here are from the body rim.
-    return 0.175
 
 
 class FollowWall(_GoalBehaviour):
@@ -450,7 +450,7 @@ class FollowWall(_GoalBehaviour):
         side = _range_at(scan.ranges, scan.angles, sign * math.pi / 2, math.radians(5))
         ahead = _range_at(scan.ranges, scan.angles, sign * math.pi / 4, math.radians(5))
         front = _range_at(scan.ranges, scan.angles, 0.0, math.radians(15))
-        target = self.distance + _body_radius()
+        target = self.distance + ROBOT_RADIUS_M
         if side > target + 0.2:
             ctx.motion.cancel()
             self._goal_id = None

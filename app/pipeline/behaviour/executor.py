@@ -33,6 +33,7 @@ from enum import StrEnum
 import py_trees
 from py_trees.common import Status
 
+from app.geometry import ROBOT_RADIUS_M
 from app.maps import GridMap
 from app.pipeline.behaviour import blackboard as keys
 from app.pipeline.behaviour.behaviours import BehaviourContext, GoTo
@@ -357,7 +358,7 @@ class Executor:
             return False
         pose = self.robot.pose()
         cos_y, sin_y = math.cos(pose.yaw), math.sin(pose.yaw)
-        radius = 0.175
+        radius = ROBOT_RADIUS_M
         for ahead in (0.0, 0.1, 0.2, 0.3, CAUTION_AHEAD_M - radius):
             for side in (-radius, 0.0, radius):
                 x = pose.x + cos_y * ahead - sin_y * side

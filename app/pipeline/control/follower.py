@@ -23,15 +23,11 @@ from enum import StrEnum
 
 import numpy as np
 
+from app.geometry import ROBOT_RADIUS_M, wrap_angle
 from app.maps import GridMap
 from app.pipeline.robot_io import Pose2D, RobotIO
 
 Point = tuple[float, float]
-
-
-def wrap_angle(angle: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class GoalKind(StrEnum):
@@ -112,7 +108,7 @@ class FollowerConfig:
     """Proportional gain (1/s) for turn and heading-hold goals."""
     control_dt: float = 0.05
     """Nominal control period (s), used for the first command of a goal."""
-    body_radius: float = 0.175
+    body_radius: float = ROBOT_RADIUS_M
     clearance_slack: float = 0.03
     """The straight line to the lookahead point may pass this much closer (m) to a wall than the
     body radius: the pure-pursuit arc bulges outwards of that line, away from the corner."""

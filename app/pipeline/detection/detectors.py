@@ -31,6 +31,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from app.geometry import tilt_from_quat
 from app.maps import Cell, GridMap
 from app.pipeline.robot_io import Contacts, ImuReading, Pose2D, RobotIO
 
@@ -154,20 +155,12 @@ class Detector(Protocol):
 # ---------------------------------------------------------------------------------------------
 
 
-def tilt_from_quat(quat: tuple[float, float, float, float]) -> float:
-    """Angle (rad) between the body z axis and world up from a (w, x, y, z) quaternion.
-
-    acos(1 - 2 (qx^2 + qy^2)): 0 upright, pi upside down. The quaternion, not the accelerometer,
-    because the accelerometer also measures the robot's own accelerations while it drives.
-    """
-    _, qx, qy, _ = quat
-    return math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (qx * qx + qy * qy))))
-
-
 @dataclass
 class WheelsOffGroundDetector:
     """Tilt above `tilt_limit` (immediately) or no wheel on the floor for `contact_loss_s`.
 
+    The tilt comes from the orientation quaternion (`tilt_from_quat`), not the accelerometer,
+    because the accelerometer also measures the robot's own accelerations while it drives.
     One detection per episode: it re-arms once the robot is upright again (`is_upright`).
     """
 

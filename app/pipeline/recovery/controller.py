@@ -29,6 +29,7 @@ from typing import Any, ClassVar, Protocol
 
 from py_trees.common import Status
 
+from app.geometry import tilt_from_quat
 from app.maps import Cell, GridMap
 from app.pipeline.behaviour.instructions import Instruction, moves_to_instructions
 from app.pipeline.detection.detectors import (
@@ -36,7 +37,6 @@ from app.pipeline.detection.detectors import (
     Detection,
     DetectorBank,
     Observation,
-    tilt_from_quat,
 )
 from app.pipeline.events import Event
 from app.pipeline.recovery.fmea import FmeaRow, FmeaTable, SolutionKind

@@ -35,6 +35,7 @@ from collections.abc import Collection, Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from app.geometry import ROBOT_RADIUS_M
 from app.maps import Cell, GridMap
 from app.pipeline.behaviour.instructions import Instruction, Move
 from app.pipeline.recovery.responders.base import (
@@ -69,7 +70,7 @@ class SweepPushParams:
     """Stroke speed (0.05-0.15 m/s pushes; the brush jams on a cable at 0.2 m/s and above)."""
     travel_speed: float = 0.15
     """Speed of retreats and steps along the cable."""
-    robot_radius_m: float = 0.175
+    robot_radius_m: float = ROBOT_RADIUS_M
     wall_margin_m: float = 0.03
     """The rim stops this far short of a wall (the cable lies against it)."""
     cleaned_margin_m: float = 0.05

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.geometry import ROBOT_RADIUS_M
 from app.maps import Cell, Doorway, GridMap, find_doorways
 from app.pipeline.behaviour.instructions import Instruction, Move
 from app.pipeline.recovery.responders.base import (
@@ -45,7 +46,6 @@ from app.pipeline.recovery.responders.base import (
 )
 
 TREE = "perpendicular_alignment_to_doorway"
-ROBOT_RADIUS_M = 0.175
 
 
 @dataclass(frozen=True)
