@@ -14,8 +14,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from enum import StrEnum
 
-from app.maps import GridMap
-from app.pipeline.behaviour.instructions import Cell
+from app.maps import Cell, GridMap
 from app.pipeline.robot_io import RobotIO
 
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from collections import deque
 
-from app.maps import GridMap
+from app.maps import Cell, GridMap
 from app.pipeline.behaviour.executor import Executor, ExecutorMode
-from app.pipeline.behaviour.instructions import Cell, Instruction, moves_to_instructions
+from app.pipeline.behaviour.instructions import Instruction, moves_to_instructions
 from app.pipeline.kinematic import KinematicRobot
 
 TWO_ROOMS = """

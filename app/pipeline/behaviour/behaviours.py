@@ -22,9 +22,9 @@ import py_trees
 from py_trees.common import Access, Status
 
 from app.geometry import ROBOT_RADIUS_M, wrap_angle
-from app.maps import GridMap
+from app.maps import Cell, GridMap
 from app.pipeline.behaviour import blackboard as keys
-from app.pipeline.behaviour.instructions import Cell, Instruction, InstructionKind
+from app.pipeline.behaviour.instructions import Instruction, InstructionKind
 from app.pipeline.control.follower import GoalStatus, MotionController
 from app.pipeline.robot_io import RobotIO
 

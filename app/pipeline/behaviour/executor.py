@@ -34,11 +34,10 @@ import py_trees
 from py_trees.common import Status
 
 from app.geometry import ROBOT_RADIUS_M
-from app.maps import GridMap
+from app.maps import Cell, GridMap
 from app.pipeline.behaviour import blackboard as keys
 from app.pipeline.behaviour.behaviours import BehaviourContext, GoTo
 from app.pipeline.behaviour.instructions import (
-    Cell,
     Instruction,
     InstructionKind,
     moves_to_instructions,

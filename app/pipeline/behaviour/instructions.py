@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 
-Cell = tuple[int, int]
+from app.maps import Cell
 
 
 class Move(StrEnum):

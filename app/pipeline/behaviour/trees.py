@@ -16,8 +16,8 @@ import py_trees
 from py_trees.composites import Selector, Sequence
 from py_trees.decorators import SuccessIsRunning
 
+from app.maps import Cell
 from app.pipeline.behaviour.behaviours import CheckIfFinished, GoTo, PlanRoute, ProcessRoute
-from app.pipeline.behaviour.instructions import Cell
 
 VACUUM_COVERAGE = "vacuum_coverage"
 RUN_INSTRUCTIONS = "run_instructions"

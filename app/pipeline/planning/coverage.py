@@ -25,10 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.maps import GridMap
+from app.maps import Cell, GridMap
 from app.pipeline.planning.matching import plan_matching
-
-Cell = tuple[int, int]
 
 MOVE_DELTAS: dict[str, Cell] = {"up": (-1, 0), "right": (0, 1), "down": (1, 0), "left": (0, -1)}
 """The four primitives in the dissertation's fixed order (up, right, down, left)."""

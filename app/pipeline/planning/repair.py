@@ -26,9 +26,9 @@ from collections.abc import Callable, Collection, Iterable
 
 import numpy as np
 
+from app.maps import Cell
 from app.pipeline.planning.coverage import MOVE_DELTAS, count_turns, moves_of
 
-Cell = tuple[int, int]
 PathFn = Callable[[Cell, Cell], list[Cell]]
 
 TURN_COST_MOVES = 0.5
