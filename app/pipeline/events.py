@@ -1,11 +1,12 @@
 """Typed events and the in-process event bus.
 
 Everything that happens in a run and is worth telling someone (state changes, trees starting and
-finishing, the executor's error state, anomalies, detections in [4], the end of the run) is one
-immutable event carrying the sim time and the wall time it happened at. The run's owner thread
-publishes; websocket handlers, the log and the run store subscribe. Subscribers are called on the
-publishing thread, so they must be quick (put the event on their own queue); a subscriber that
-raises is dropped from the bus rather than breaking the run.
+finishing, the executor's error state, anomalies, detections, FMEA matches, recoveries and
+interventions, the end of the run) is one immutable event carrying the sim time and the wall
+time it happened at. Every event type is defined here, whichever room publishes it. The run's
+owner thread publishes; websocket handlers, the log and the run store subscribe. Subscribers are
+called on the publishing thread, so they must be quick (put the event on their own queue); a
+subscriber that raises is dropped from the bus rather than breaking the run.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar
+
+from app.maps import Cell
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -93,7 +96,7 @@ class PlanMade(Event):
     """plan_route produced a coverage route."""
 
     kind: ClassVar[str] = "plan_made"
-    start: tuple[int, int]
+    start: Cell
     moves: int
     cleaned_before: int
     source: str = "planner"
@@ -107,7 +110,7 @@ class AnomalyChanged(Event):
     kind: ClassVar[str] = "anomaly_changed"
     anomaly: str
     action: str
-    cells: tuple[tuple[int, int], ...] = ()
+    cells: tuple[Cell, ...] = ()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -119,6 +122,77 @@ class RunFinished(Event):
     state: str
     failure_reason: str
     coverage: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class DetectionEvent(Event):
+    """A detector (or an injection) reported something; `handling` says what was done with it:
+    "responding", "busy" (another response is running) or "no_fmea_row"."""
+
+    kind: ClassVar[str] = "detection"
+    cause: str
+    source: str
+    cells: tuple[Cell, ...]
+    robot_cell: Cell | None
+    anomaly_id: str | None
+    tick: int
+    handling: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class FmeaMatchEvent(Event):
+    """The FMEA row that answers a detection."""
+
+    kind: ClassVar[str] = "fmea_match"
+    cause: str
+    solution_kind: str
+    solution: str
+    severity_kind: str
+    severity_level: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecoveryStartedEvent(Event):
+    """A recovery tree was handed to the executor."""
+
+    kind: ClassVar[str] = "recovery_started"
+    response_id: int
+    cause: str
+    tree: str
+    instructions: int
+    latency_ticks: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecoveryFinishedEvent(Event):
+    """A response ended (see ResponseOutcome)."""
+
+    kind: ClassVar[str] = "recovery_finished"
+    response_id: int
+    cause: str
+    tree: str
+    outcome: str
+    duration_s: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class InterventionRaisedEvent(Event):
+    """A person is asked to help."""
+
+    kind: ClassVar[str] = "intervention_raised"
+    intervention_id: int
+    cause: str
+    message: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class InterventionAckedEvent(Event):
+    """The intervention was acknowledged (`by` "person" or "auto")."""
+
+    kind: ClassVar[str] = "intervention_acked"
+    intervention_id: int
+    by: str
+    waited_s: float
 
 
 Subscriber = Callable[[Event], None]

@@ -1,10 +1,14 @@
-"""Event bus: typed events with both clocks, subscribers, history, a bad reader dropped."""
+"""Event bus: typed events with both clocks, subscribers, history, a bad reader dropped; every
+event type defined in the one events module."""
 
 from __future__ import annotations
 
+import importlib
+import pkgutil
 import threading
 
-from app.pipeline.events import EventBus, RunFinished, StateChanged
+import app.pipeline
+from app.pipeline.events import Event, EventBus, RunFinished, StateChanged
 
 
 def test_publish_reaches_subscribers_and_history():
@@ -73,3 +77,23 @@ def test_publish_from_threads():
     for t in threads:
         t.join()
     assert len(bus.history()) == 2000
+
+
+def _subclasses(cls: type) -> set[type]:
+    out = set()
+    for sub in cls.__subclasses__():
+        out |= {sub, *_subclasses(sub)}
+    return out
+
+
+def test_every_event_type_is_defined_in_the_events_module():
+    for module in pkgutil.walk_packages(app.pipeline.__path__, "app.pipeline."):
+        importlib.import_module(module.name)
+    elsewhere = {
+        f"{cls.__module__}.{cls.__qualname__}"
+        for cls in _subclasses(Event)
+        if cls.__module__ != "app.pipeline.events" and not cls.__module__.startswith("tests")
+    }
+    assert elsewhere == set()
+    kinds = [cls.kind for cls in _subclasses(Event)]
+    assert len(kinds) == len(set(kinds))  # a kind names one event type in JSON

@@ -25,7 +25,7 @@ import time
 from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
-from typing import Any, ClassVar, Protocol
+from typing import Any, Protocol
 
 from py_trees.common import Status
 
@@ -38,7 +38,15 @@ from app.pipeline.detection.detectors import (
     DetectorBank,
     Observation,
 )
-from app.pipeline.events import Event
+from app.pipeline.events import (
+    DetectionEvent,
+    Event,
+    FmeaMatchEvent,
+    InterventionAckedEvent,
+    InterventionRaisedEvent,
+    RecoveryFinishedEvent,
+    RecoveryStartedEvent,
+)
 from app.pipeline.recovery.fmea import FmeaRow, FmeaTable, SolutionKind
 from app.pipeline.recovery.responders import Responder, ResponseContext, ResponseError
 from app.pipeline.recovery.responders.manual import TREE as AWAIT_TREE
@@ -88,82 +96,6 @@ class ResponseOutcome(StrEnum):
     """The FMEA solution has no responder yet; a manual intervention was raised."""
     UNPLANNED = "unplanned"
     """The responder could not make a plan; a manual intervention was raised."""
-
-
-# ---------------------------------------------------------------------------------------------
-# Events
-# ---------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, kw_only=True)
-class DetectionEvent(Event):
-    """A detector (or an injection) reported something; `handling` says what was done with it:
-    "responding", "busy" (another response is running) or "no_fmea_row"."""
-
-    kind: ClassVar[str] = "detection"
-    cause: str
-    source: str
-    cells: tuple[Cell, ...]
-    robot_cell: Cell | None
-    anomaly_id: str | None
-    tick: int
-    handling: str
-
-
-@dataclass(frozen=True, kw_only=True)
-class FmeaMatchEvent(Event):
-    """The FMEA row that answers a detection."""
-
-    kind: ClassVar[str] = "fmea_match"
-    cause: str
-    solution_kind: str
-    solution: str
-    severity_kind: str
-    severity_level: str
-
-
-@dataclass(frozen=True, kw_only=True)
-class RecoveryStartedEvent(Event):
-    """A recovery tree was handed to the executor."""
-
-    kind: ClassVar[str] = "recovery_started"
-    response_id: int
-    cause: str
-    tree: str
-    instructions: int
-    latency_ticks: int
-
-
-@dataclass(frozen=True, kw_only=True)
-class RecoveryFinishedEvent(Event):
-    """A response ended (see ResponseOutcome)."""
-
-    kind: ClassVar[str] = "recovery_finished"
-    response_id: int
-    cause: str
-    tree: str
-    outcome: str
-    duration_s: float
-
-
-@dataclass(frozen=True, kw_only=True)
-class InterventionRaisedEvent(Event):
-    """A person is asked to help."""
-
-    kind: ClassVar[str] = "intervention_raised"
-    intervention_id: int
-    cause: str
-    message: str
-
-
-@dataclass(frozen=True, kw_only=True)
-class InterventionAckedEvent(Event):
-    """The intervention was acknowledged (`by` "person" or "auto")."""
-
-    kind: ClassVar[str] = "intervention_acked"
-    intervention_id: int
-    by: str
-    waited_s: float
 
 
 # ---------------------------------------------------------------------------------------------
