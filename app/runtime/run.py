@@ -48,14 +48,9 @@ from app.pipeline.behaviour.executor import (
 from app.pipeline.behaviour.recovery_trees import MOVE_CABLE, all_trees, known_tree_names
 from app.pipeline.behaviour.trees import TREES
 from app.pipeline.control.follower import FollowerConfig
-from app.pipeline.detection.detectors import (
-    Cause,
-    DetectorBank,
-    InjectedAnomaly,
-    Observation,
-    build_detectors,
-    cells_along,
-)
+from app.pipeline.detection.bank import DetectorBank, build_detectors
+from app.pipeline.detection.base import Cause, Observation
+from app.pipeline.detection.oracle import InjectedAnomaly, cells_along
 from app.pipeline.events import AnomalyChanged, Event, EventBus, RunFinished, StateChanged
 from app.pipeline.recovery.controller import (
     Intervention,

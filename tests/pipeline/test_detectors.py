@@ -8,17 +8,10 @@ import numpy as np
 import pytest
 
 from app.maps import GridMap
-from app.pipeline.detection.detectors import (
-    Cause,
-    DetectionSource,
-    DetectorBank,
-    InjectedAnomaly,
-    Observation,
-    OracleDetector,
-    WheelsOffGroundDetector,
-    build_detectors,
-    cells_along,
-)
+from app.pipeline.detection.bank import DetectorBank, build_detectors
+from app.pipeline.detection.base import Cause, DetectionSource, Observation
+from app.pipeline.detection.oracle import InjectedAnomaly, OracleDetector, cells_along
+from app.pipeline.detection.wheels import WheelsOffGroundDetector
 from app.pipeline.robot_io import Contacts, ImuReading, Pose2D
 
 

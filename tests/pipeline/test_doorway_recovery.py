@@ -9,7 +9,7 @@ import pytest
 
 from app.maps import GridMap, find_doorways, load_map, tile_free
 from app.pipeline.behaviour.instructions import InstructionKind, Move
-from app.pipeline.detection.detectors import Cause, Detection
+from app.pipeline.detection.base import Cause, Detection
 from app.pipeline.recovery.fmea import Solution, SolutionKind
 from app.pipeline.recovery.responders.base import ResponseContext, ResponseError
 from app.pipeline.recovery.responders.doorway import (

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from app.pipeline.behaviour.recovery_trees import known_tree_names
-from app.pipeline.detection.detectors import Cause
+from app.pipeline.detection.base import Cause
 from app.pipeline.recovery.fmea import (
     FmeaError,
     FmeaTable,

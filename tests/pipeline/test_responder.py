@@ -13,14 +13,9 @@ from app.maps import GridMap
 from app.pipeline.behaviour.executor import Executor, ExecutorMode
 from app.pipeline.behaviour.instructions import InstructionKind
 from app.pipeline.behaviour.recovery_trees import all_trees, known_tree_names
-from app.pipeline.detection.detectors import (
-    Cause,
-    Detection,
-    DetectionSource,
-    InjectedAnomaly,
-    Observation,
-    build_detectors,
-)
+from app.pipeline.detection.bank import build_detectors
+from app.pipeline.detection.base import Cause, Detection, DetectionSource, Observation
+from app.pipeline.detection.oracle import InjectedAnomaly
 from app.pipeline.events import EventBus
 from app.pipeline.kinematic import KinematicRobot
 from app.pipeline.recovery.controller import (

@@ -32,12 +32,8 @@ from py_trees.common import Status
 from app.geometry import tilt_from_quat
 from app.maps import Cell, GridMap
 from app.pipeline.behaviour.instructions import Instruction, moves_to_instructions
-from app.pipeline.detection.detectors import (
-    Cause,
-    Detection,
-    DetectorBank,
-    Observation,
-)
+from app.pipeline.detection.bank import DetectorBank
+from app.pipeline.detection.base import Cause, Detection, Observation
 from app.pipeline.events import (
     DetectionEvent,
     Event,

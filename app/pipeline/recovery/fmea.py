@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from app.jsonio import read_json
-from app.pipeline.detection.detectors import Cause
+from app.pipeline.detection.base import Cause
 
 FMEA_VERSION = 1
 

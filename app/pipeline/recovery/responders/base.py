@@ -16,7 +16,7 @@ from typing import Any, Protocol
 from app.maps import Cell, GridMap
 from app.pipeline.behaviour.executor import cell_centre_reached
 from app.pipeline.behaviour.instructions import Instruction, InstructionKind, Move
-from app.pipeline.detection.detectors import Detection
+from app.pipeline.detection.base import Detection
 from app.pipeline.planning.coverage import shortest_path
 from app.pipeline.recovery.fmea import Solution
 from app.pipeline.robot_io import Pose2D

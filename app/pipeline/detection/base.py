@@ -1,0 +1,132 @@
+"""Detection's shared vocabulary: causes, detections, the observation, the detector protocol.
+
+The dissertation's detection node polled its sensors, ran one small detector per failure cause
+and handed a detection to the responder. Here every detector is an object with one method,
+`detect(observation) -> Detection | None`, run every control tick (20 Hz sim time; the original
+polled at 1 Hz) on the same `Observation`. Every detector fires once per anomaly episode, not
+once per tick: it disarms when it fires and re-arms only when the situation has cleared.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import Any, Protocol
+
+from app.maps import Cell, GridMap
+from app.pipeline.robot_io import Contacts, ImuReading, Pose2D, RobotIO
+
+
+class Cause(StrEnum):
+    """The failure causes of the FMEA table (the dissertation's Table 4.2 and its extensions)."""
+
+    DOORWAY_BOUNDARY = "doorway_boundary"
+    """A raised threshold across a doorway that strands the robot when met at a shallow angle."""
+    CABLE = "cable"
+    """A loose cable on the floor that the brush roll can draw in."""
+    WHEELS_OFF_GROUND = "wheels_off_ground"
+    """The robot is tipped or flipped: tilt above the limit or no wheel on the floor."""
+    SHEAR_CLIFF = "shear_cliff"
+    """A drop in the floor (stairs, a sunken room) ahead of the robot."""
+    SMALL_SURFACE_CHANGE = "small_surface_change"
+    """A small step between floor surfaces (rug edge, tile to carpet)."""
+    WHEEL_SLIPPAGE = "wheel_slippage"
+    """The wheels turn but the robot does not make progress (skill check_progress)."""
+    SEMI_STATIC_OBJECT = "semi_static_object"
+    """An object that blocks the route and that only a person can move (a bag, a chair)."""
+
+
+class DetectionSource(StrEnum):
+    """Where a detection came from."""
+
+    DETECTOR = "detector"
+    """A detector of the registry saw it in the robot's readings."""
+    ORACLE = "oracle"
+    """The oracle detector matched the planned route against the scenario's injected anomalies."""
+    INJECTED = "injected"
+    """Handed in from outside (the fake-detection publisher: API, tests, scenario scripts)."""
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One detection: what the detector saw, where, and when.
+
+    `cells` are the anomaly's cells when the detector knows them (the oracle and injected
+    detections; empty for the wheels detector). `robot_cell` is where the robot was when it was
+    detected (the cable recovery returns there). `tick` is the control tick it entered the
+    pipeline on, so the responder can report its latency in ticks.
+    """
+
+    cause: Cause
+    cells: tuple[Cell, ...]
+    evidence: Mapping[str, Any]
+    sim_time: float
+    tick: int = 0
+    robot_cell: Cell | None = None
+    anomaly_id: str | None = None
+    source: DetectionSource = DetectionSource.DETECTOR
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record for events and the run JSON."""
+        return {
+            "cause": self.cause.value,
+            "cells": [list(c) for c in self.cells],
+            "evidence": dict(self.evidence),
+            "sim_time": self.sim_time,
+            "tick": self.tick,
+            "robot_cell": list(self.robot_cell) if self.robot_cell is not None else None,
+            "anomaly_id": self.anomaly_id,
+            "source": self.source.value,
+        }
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What every detector sees on one control tick: the robot's readings and its plan.
+
+    `planned_cells` are the next cells the executor will drive to, nearest first (the targets
+    of the coming MOVE instructions or the cells of the current GO_TO path); the robot's own
+    cell is not included.
+    """
+
+    tick: int
+    sim_time: float
+    pose: Pose2D
+    imu: ImuReading
+    contacts: Contacts
+    cell: Cell
+    planned_cells: tuple[Cell, ...] = ()
+
+    @classmethod
+    def read(
+        cls,
+        robot: RobotIO,
+        grid: GridMap,
+        *,
+        tick: int,
+        planned_cells: Sequence[Cell] = (),
+    ) -> Observation:
+        """Read one observation from a robot (the runtime calls this once per control tick)."""
+        pose = robot.pose()
+        return cls(
+            tick=tick,
+            sim_time=robot.sim_time,
+            pose=pose,
+            imu=robot.imu(),
+            contacts=robot.contacts(),
+            cell=grid.world_to_cell(pose.x, pose.y),
+            planned_cells=tuple((int(r), int(c)) for r, c in planned_cells),
+        )
+
+
+class Detector(Protocol):
+    """A standalone detector: watches one cause, returns at most one detection per tick."""
+
+    cause: Cause
+
+    def detect(self, obs: Observation) -> Detection | None: ...
+
+    def reset(self) -> None:
+        """Forget episode state (a new run)."""
+        ...

@@ -1,0 +1,150 @@
+"""The oracle detector: fires on the anomalies a scenario injected, as the route nears them.
+
+It stands in for the doorway-boundary and cable detectors the dissertation did not build (it
+triggered those by hand; autonomous detection is future work). It is given the scenario's
+injected anomalies explicitly and fires when the robot's planned route is about to take it onto
+an anomaly: one of the next `lookahead` planned cells (the cell next to the anomaly, then the
+anomaly) is an anomaly cell. It reports the anomaly's cells.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.maps import Cell, GridMap
+from app.pipeline.detection.base import Cause, Detection, DetectionSource, Observation
+
+
+@dataclass(frozen=True)
+class InjectedAnomaly:
+    """An anomaly the scenario put in the world, as the oracle is told about it.
+
+    The runtime builds these from the simulator's anomaly list: a threshold's cells are the
+    doorway's cells, a cable's are the cells its vertices lie in (`cells_along`), refreshed when
+    the cable moves.
+    """
+
+    anomaly_id: str
+    cause: Cause
+    cells: frozenset[Cell]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "cells", frozenset((int(r), int(c)) for r, c in self.cells))
+
+
+@dataclass
+class _Watch:
+    anomaly: InjectedAnomaly
+    armed: bool = True
+    resolved: bool = False
+
+
+class OracleDetector:
+    """Fires when the planned route is about to take the robot onto an injected anomaly.
+
+    "About to" means one of the next `lookahead` planned cells is an anomaly cell while the
+    robot is not on one: with the default 2 the robot is about to enter the cell next to the
+    anomaly on a route that goes onto it. A route that only passes alongside does not fire, so
+    a doorway is crossed by the recovery exactly as often as the coverage route crosses it.
+
+    Per anomaly it fires once per episode and re-arms when neither the robot's cell nor its next
+    `lookahead` planned cells touch the anomaly. `resolve` stops watching an anomaly that a
+    recovery has dealt with for good (a cable pushed out of the way).
+    """
+
+    def __init__(
+        self, cause: Cause, anomalies: Iterable[InjectedAnomaly] = (), *, lookahead: int = 2
+    ) -> None:
+        if lookahead < 1:
+            raise ValueError(f"lookahead must be >= 1, got {lookahead}")
+        self.cause = cause
+        self.lookahead = lookahead
+        self._watches: dict[str, _Watch] = {}
+        self.set_anomalies(anomalies)
+
+    @property
+    def anomalies(self) -> list[InjectedAnomaly]:
+        """The anomalies of this detector's cause still watched (not resolved)."""
+        return [w.anomaly for w in self._watches.values() if not w.resolved]
+
+    @property
+    def known_anomalies(self) -> list[InjectedAnomaly]:
+        """Every anomaly of this detector's cause it was told about, resolved ones included
+        (where a pushed cable lies now, for the routes that keep off it)."""
+        return [w.anomaly for w in self._watches.values()]
+
+    def set_anomalies(self, anomalies: Iterable[InjectedAnomaly]) -> None:
+        """Replace the anomaly list (injected, removed or moved); other causes are ignored.
+
+        Episode and resolved state are kept for ids that stay, so a cable whose cells are
+        refreshed while the robot pushes it does not fire again.
+        """
+        watches: dict[str, _Watch] = {}
+        for anomaly in anomalies:
+            if anomaly.cause != self.cause:
+                continue
+            old = self._watches.get(anomaly.anomaly_id)
+            if old is None:
+                watches[anomaly.anomaly_id] = _Watch(anomaly)
+            else:
+                watches[anomaly.anomaly_id] = _Watch(anomaly, old.armed, old.resolved)
+        self._watches = watches
+
+    def resolve(self, anomaly_id: str) -> None:
+        """Stop watching an anomaly (unknown ids are ignored: it may have been removed)."""
+        watch = self._watches.get(anomaly_id)
+        if watch is not None:
+            watch.resolved = True
+
+    def detect(self, obs: Observation) -> Detection | None:
+        ahead = obs.planned_cells[: self.lookahead]
+        fired: Detection | None = None
+        for watch in self._watches.values():
+            if watch.resolved:
+                continue
+            cells = watch.anomaly.cells
+            entering = next((c for c in ahead if c in cells), None)
+            on_it = obs.cell in cells
+            if entering is None and not on_it:
+                watch.armed = True
+                continue
+            if fired is not None or not watch.armed or on_it or entering is None:
+                continue
+            watch.armed = False
+            fired = Detection(
+                cause=self.cause,
+                cells=tuple(sorted(cells)),
+                evidence={"entering": list(entering), "cells_ahead": ahead.index(entering) + 1},
+                sim_time=obs.sim_time,
+                tick=obs.tick,
+                robot_cell=obs.cell,
+                anomaly_id=watch.anomaly.anomaly_id,
+                source=DetectionSource.ORACLE,
+            )
+        return fired
+
+    def reset(self) -> None:
+        for watch in self._watches.values():
+            watch.armed = True
+            watch.resolved = False
+
+
+def cells_along(grid: GridMap, points: np.ndarray, *, spacing: float = 0.02) -> frozenset[Cell]:
+    """In-bounds cells a polyline of world points (N, 2 or 3) passes through, sampled every
+    `spacing` metres (for a cable's current cells from its vertices)."""
+    pts = np.asarray(points, dtype=float)[:, :2]
+    cells: set[Cell] = set()
+    if len(pts) == 1:
+        pts = np.vstack([pts, pts])
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        count = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
+        for k in range(count + 1):
+            x, y = a + (b - a) * (k / count)
+            cell = grid.world_to_cell(float(x), float(y))
+            if grid.in_bounds(cell):
+                cells.add(cell)
+    return frozenset(cells)

@@ -1,0 +1,69 @@
+"""The wheels-off-ground detector: a tipped, flipped or lifted robot.
+
+It fires on a tilt from the orientation quaternion above 0.4 rad, or on every wheel off the
+floor for a short hold (one tick without wheel contact happens on a bump). A robot stranded on
+a threshold sits nearly level with its drive wheels hanging; the tilt rule does not see it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from app.geometry import tilt_from_quat
+from app.pipeline.detection.base import Cause, Detection, Observation
+
+
+@dataclass
+class WheelsOffGroundDetector:
+    """Tilt above `tilt_limit` (immediately) or no wheel on the floor for `contact_loss_s`.
+
+    The tilt comes from the orientation quaternion (`tilt_from_quat`), not the accelerometer,
+    because the accelerometer also measures the robot's own accelerations while it drives.
+    One detection per episode: it re-arms once the robot is upright again (`is_upright`).
+    """
+
+    tilt_limit: float = 0.4
+    """Radians; the dissertation's 0.4 rad in x or y. A stranded robot tilts ~0.13 rad."""
+    contact_loss_s: float = 0.2
+    """How long every wheel must be off the floor before that alone counts (bumps are shorter)."""
+    cause: Cause = field(default=Cause.WHEELS_OFF_GROUND, init=False)
+    _armed: bool = field(default=True, init=False, repr=False)
+    _lost_since: float | None = field(default=None, init=False, repr=False)
+
+    def is_upright(self, obs: Observation) -> bool:
+        """Tilt within the limit and at least one wheel on the floor."""
+        return tilt_from_quat(obs.imu.quat) <= self.tilt_limit and any(obs.contacts.wheels_on_floor)
+
+    def detect(self, obs: Observation) -> Detection | None:
+        tilt = tilt_from_quat(obs.imu.quat)
+        wheels = obs.contacts.wheels_on_floor
+        if any(wheels):
+            self._lost_since = None
+        elif self._lost_since is None:
+            self._lost_since = obs.sim_time
+        lost_for = 0.0 if self._lost_since is None else obs.sim_time - self._lost_since
+        tilted = tilt > self.tilt_limit
+        lifted = self._lost_since is not None and lost_for >= self.contact_loss_s - 1e-9
+        if not (tilted or lifted):
+            if self.is_upright(obs):
+                self._armed = True
+            return None
+        if not self._armed:
+            return None
+        self._armed = False
+        return Detection(
+            cause=self.cause,
+            cells=(),
+            evidence={
+                "tilt_rad": round(tilt, 4),
+                "wheels_on_floor": list(wheels),
+                "rule": "tilt" if tilted else "wheel_contact",
+            },
+            sim_time=obs.sim_time,
+            tick=obs.tick,
+            robot_cell=obs.cell,
+        )
+
+    def reset(self) -> None:
+        self._armed = True
+        self._lost_since = None
