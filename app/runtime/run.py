@@ -37,14 +37,7 @@ from typing import Any
 import numpy as np
 
 from app.maps import Cell, GridMap, doorway_of, find_doorways, load_map
-from app.pipeline.behaviour.executor import (
-    CONTROL_HZ,
-    Executor,
-    ExecutorMode,
-    cell_centre_reached,
-    path_finder,
-    plan_route_with,
-)
+from app.pipeline.behaviour.executor import CONTROL_HZ, Executor, ExecutorMode, cell_centre_reached
 from app.pipeline.behaviour.recovery_trees import MOVE_CABLE, all_trees, known_tree_names
 from app.pipeline.behaviour.trees import TREES
 from app.pipeline.control.follower import FollowerConfig
@@ -52,14 +45,10 @@ from app.pipeline.detection.bank import DetectorBank, build_detectors
 from app.pipeline.detection.base import Cause, Observation
 from app.pipeline.detection.oracle import InjectedAnomaly, cells_along
 from app.pipeline.events import AnomalyChanged, Event, EventBus, RunFinished, StateChanged
-from app.pipeline.recovery.controller import (
-    Intervention,
-    InterventionError,
-    RecoveryController,
-    ResponderState,
-    planners_avoiding,
-)
+from app.pipeline.planning.route_planners import path_finder, plan_route_with, planners_avoiding
+from app.pipeline.recovery.controller import RecoveryController, ResponderState
 from app.pipeline.recovery.fmea import FmeaTable, load_fmea
+from app.pipeline.recovery.records import Intervention, InterventionError
 from app.pipeline.recovery.responders import default_responders
 from app.pipeline.recovery.responders.cable import CableResponder, SweepPushParams
 from app.runtime.referee import AnomalyCells, FailureReason, Observer, Verdict

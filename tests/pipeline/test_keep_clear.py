@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from app.maps import GridMap
-from app.pipeline.behaviour.executor import CAUTION_SPEED, ExecutorMode, reroute_around
+from app.pipeline.behaviour.executor import CAUTION_SPEED, ExecutorMode
 from app.pipeline.behaviour.instructions import (
     Instruction,
     InstructionKind,
     Move,
     moves_to_instructions,
 )
+from app.pipeline.planning.replan import reroute_around
 
 
 def test_reroute_drops_steps_onto_avoided_cells_and_bridges_the_gap_with_a_go_to():

@@ -7,14 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from app.geometry import wrap_angle
 from app.maps import GridMap, load_map
-from app.pipeline.control.follower import (
-    ClearanceMap,
-    FollowerConfig,
-    GoalStatus,
-    MotionController,
-    wrap_angle,
-)
+from app.pipeline.control.clearance import ClearanceMap
+from app.pipeline.control.follower import FollowerConfig, GoalStatus, MotionController
 from app.pipeline.kinematic import KinematicRobot
 from app.pipeline.robot_io import Pose2D
 

@@ -18,14 +18,10 @@ from app.pipeline.detection.base import Cause, Detection, DetectionSource, Obser
 from app.pipeline.detection.oracle import InjectedAnomaly
 from app.pipeline.events import EventBus
 from app.pipeline.kinematic import KinematicRobot
-from app.pipeline.recovery.controller import (
-    InterventionError,
-    RecoveryController,
-    ResponderState,
-    ResponseOutcome,
-    planners_avoiding,
-)
+from app.pipeline.planning.route_planners import planners_avoiding
+from app.pipeline.recovery.controller import RecoveryController, ResponderState
 from app.pipeline.recovery.fmea import load_fmea
+from app.pipeline.recovery.records import InterventionError, ResponseOutcome
 from app.pipeline.recovery.responders import default_responders
 from app.pipeline.robot_io import Contacts, ImuReading, Pose2D
 

@@ -6,12 +6,13 @@ from __future__ import annotations
 import pytest
 
 from app.maps import GridMap
-from app.pipeline.behaviour.executor import Executor, ExecutorMode, choose_replan
+from app.pipeline.behaviour.executor import Executor, ExecutorMode
 from app.pipeline.behaviour.instructions import Instruction, moves_to_instructions
 from app.pipeline.events import EventBus
 from app.pipeline.kinematic import KinematicRobot
 from app.pipeline.planning.coverage import moves_of, shortest_path
 from app.pipeline.planning.repair import TURN_COST_MOVES, repair_route, route_cost
+from app.pipeline.planning.replan import choose_replan
 
 OPEN = """
 ########

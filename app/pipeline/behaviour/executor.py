@@ -37,13 +37,10 @@ from app.geometry import ROBOT_RADIUS_M
 from app.maps import Cell, GridMap
 from app.pipeline.behaviour import blackboard as keys
 from app.pipeline.behaviour.behaviours import BehaviourContext, GoTo
-from app.pipeline.behaviour.instructions import (
-    Instruction,
-    InstructionKind,
-    moves_to_instructions,
-)
+from app.pipeline.behaviour.instructions import Instruction, InstructionKind
 from app.pipeline.behaviour.trees import TREES, VACUUM_COVERAGE, TreeBuilder, TreeSpec
-from app.pipeline.control.follower import ClearanceMap, FollowerConfig, MotionController
+from app.pipeline.control.clearance import ClearanceMap
+from app.pipeline.control.follower import FollowerConfig, MotionController
 from app.pipeline.events import (
     ErrorStateEnded,
     ErrorStateEntered,
@@ -53,8 +50,7 @@ from app.pipeline.events import (
     TreeFinished,
     TreeStarted,
 )
-from app.pipeline.planning.coverage import moves_of, target_cells
-from app.pipeline.planning.repair import repair_route, route_cost
+from app.pipeline.planning.replan import choose_replan, reroute_around
 from app.pipeline.robot_io import RobotIO
 
 CONTROL_HZ = 20.0
@@ -534,122 +530,3 @@ class Executor:
         for node in root.iterate():
             for client in node.blackboards:
                 client.unregister(clear=False)
-
-
-def reroute_around(
-    here: Cell, instructions: list[Instruction], avoid: Collection[Cell]
-) -> list[Instruction]:
-    """The route of `instructions` from `here` without MOVE steps onto `avoid` cells.
-
-    What the dissertation's no-replan mode does after a cable was pushed: keep the remaining
-    order, drop the steps onto the cells the cable lies in now, and reach the next remaining
-    cell by a GO_TO (a shortest path, which the runtime's path finder keeps off those cells).
-    A MOVE whose start is not where the previous step ended becomes a GO_TO as well, as does
-    the first one when the robot is not at its start.
-    """
-    out: list[Instruction] = []
-    at: Cell | None = here
-    for ins in instructions:
-        if ins.kind is InstructionKind.MOVE and ins.cell is not None and ins.move is not None:
-            if ins.cell in avoid:
-                continue
-            dr, dc = ins.move.delta
-            start = (ins.cell[0] - dr, ins.cell[1] - dc)
-            if at == start:
-                out.append(ins)
-            elif at != ins.cell:
-                out.append(Instruction.go_to(ins.cell))
-            at = ins.cell
-        elif ins.kind is InstructionKind.GO_TO and ins.cell is not None:
-            if ins.cell in avoid:
-                continue
-            out.append(ins)
-            at = ins.cell
-        else:
-            out.append(ins)
-            at = None
-    return out
-
-
-def choose_replan(
-    start: Cell,
-    fresh: list[Instruction],
-    old: list[Instruction],
-    grid: GridMap,
-    cleaned: Collection[Cell],
-    path_to: Callable[[Cell, Cell], list[Cell]],
-    *,
-    avoid: Collection[Cell] = (),
-) -> tuple[list[Instruction], str]:
-    """The route to drive after a recovery, and where it came from ("planner" or "repaired").
-
-    `fresh` is the planner's new plan from `start`; `old` the instructions left of the route
-    the recovery interrupted, repaired by `repair_route` (cleaned stretches cut short, `avoid`
-    cells routed around). The cheaper by `route_cost` wins; a tie keeps the fresh plan (ties
-    come after a flip, where the robot is set down on its route; measured both ways on
-    bench/recovery.py, keeping the old route on a tie was slower overall: custom_house
-    doorways 659 s against 650 s, all three 859 s against 838 s). An old route that cannot be
-    walked any more (a path finder found no way) leaves the fresh plan, which is complete on
-    its own.
-    """
-    try:
-        walk = instruction_cells(old, path_to)
-        if not walk:
-            return fresh, "planner"
-        to_clean = target_cells(grid, cleaned)
-        repaired = repair_route(
-            start, walk, to_clean, path_to, reachable=grid.reachable, avoid=avoid
-        )
-    except ValueError:
-        return fresh, "planner"
-    fresh_cells = instruction_cells([Instruction.go_to(start), *fresh], path_to)
-    if route_cost(repaired) < route_cost(fresh_cells):
-        return moves_to_instructions(start, moves_of(repaired)), "repaired"
-    return fresh, "planner"
-
-
-def instruction_cells(
-    instructions: list[Instruction], path_to: Callable[[Cell, Cell], list[Cell]]
-) -> list[Cell]:
-    """The cell path a coverage route's MOVE and GO_TO instructions drive, from the first
-    instruction's cell (GO_TOs expanded by `path_to`); other instructions are skipped."""
-    cells: list[Cell] = []
-    for ins in instructions:
-        if ins.cell is None or ins.kind not in (InstructionKind.MOVE, InstructionKind.GO_TO):
-            continue
-        if not cells:
-            cells.append(ins.cell)
-        elif ins.kind is InstructionKind.MOVE and _adjacent(cells[-1], ins.cell):
-            cells.append(ins.cell)
-        else:
-            cells.extend(path_to(cells[-1], ins.cell)[1:])
-    return cells
-
-
-def _adjacent(a: Cell, b: Cell) -> bool:
-    return abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1
-
-
-def plan_route_with(
-    grid: GridMap, planner: str | None = None
-) -> Callable[[Cell, frozenset[Cell]], list[Instruction]]:
-    """A plan_route function over `planning.coverage.plan_coverage` with a named planner."""
-    from app.pipeline.planning import coverage as planning
-
-    name = planner or planning.DEFAULT_PLANNER
-
-    def plan(start: Cell, cleaned: frozenset[Cell]) -> list[Instruction]:
-        plan = planning.plan_coverage(grid, start, cleaned=cleaned, planner=name)
-        return moves_to_instructions(start, plan.moves)
-
-    return plan
-
-
-def path_finder(grid: GridMap) -> Callable[[Cell, Cell], list[Cell]]:
-    """A path_to function over `app.pipeline.planning.coverage.shortest_path`."""
-    from app.pipeline.planning import coverage as planning
-
-    def path_to(a: Cell, b: Cell) -> list[Cell]:
-        return planning.shortest_path(grid, a, b)
-
-    return path_to

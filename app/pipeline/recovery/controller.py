@@ -16,14 +16,14 @@ States (`ResponderState`): idle -> recovering -> idle, or -> awaiting_interventi
 detection arriving while the controller is busy is recorded but not acted on, except a cause
 with a MANUAL solution (a flip during a recovery), which aborts the recovery tree at once.
 Detection to response takes no tick at all: the response starts on the detection's own tick
-(`latency_ticks` is reported per response).
+(`latency_ticks` is reported per response). What it keeps of each response and intervention is
+in `app.pipeline.recovery.records`; the events it publishes are in `app.pipeline.events`.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Collection, Mapping, Sequence
-from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from typing import Any, Protocol
 
@@ -31,7 +31,7 @@ from py_trees.common import Status
 
 from app.geometry import tilt_from_quat
 from app.maps import Cell, GridMap
-from app.pipeline.behaviour.instructions import Instruction, moves_to_instructions
+from app.pipeline.behaviour.instructions import Instruction
 from app.pipeline.detection.bank import DetectorBank
 from app.pipeline.detection.base import Cause, Detection, Observation
 from app.pipeline.events import (
@@ -44,6 +44,12 @@ from app.pipeline.events import (
     RecoveryStartedEvent,
 )
 from app.pipeline.recovery.fmea import FmeaRow, FmeaTable, SolutionKind
+from app.pipeline.recovery.records import (
+    Intervention,
+    InterventionError,
+    ResponseOutcome,
+    ResponseRecord,
+)
 from app.pipeline.recovery.responders import Responder, ResponseContext, ResponseError
 from app.pipeline.recovery.responders.manual import TREE as AWAIT_TREE
 
@@ -75,108 +81,6 @@ class ResponderState(StrEnum):
     """A recovery tree runs in the executor's error state."""
     AWAITING_INTERVENTION = "awaiting_intervention"
     """The robot is held still until a person acknowledges the intervention."""
-
-
-class ResponseOutcome(StrEnum):
-    """How a response ended."""
-
-    RUNNING = "running"
-    """Not finished yet."""
-    SUCCEEDED = "succeeded"
-    """The recovery tree succeeded (or, for a manual solution, the person acknowledged)."""
-    FAILED = "failed"
-    """The recovery tree failed; a manual intervention was raised."""
-    ABORTED = "aborted"
-    """Stopped by a more urgent detection (a flip during a recovery)."""
-    NO_RESPONDER = "no_responder"
-    """The FMEA solution has no responder yet; a manual intervention was raised."""
-    UNPLANNED = "unplanned"
-    """The responder could not make a plan; a manual intervention was raised."""
-
-
-# ---------------------------------------------------------------------------------------------
-# Records (the run JSON's recoveries, interventions and detections)
-# ---------------------------------------------------------------------------------------------
-
-
-@dataclass
-class ResponseRecord:
-    """One response to one detection."""
-
-    id: int
-    detection: Detection
-    row: FmeaRow
-    tree: str
-    started_at: float
-    started_tick: int
-    instructions: int = 0
-    traversed_cells: tuple[Cell, ...] = ()
-    details: dict[str, Any] = field(default_factory=dict)
-    keep_clear: bool = False
-    outcome: ResponseOutcome = ResponseOutcome.RUNNING
-    finished_at: float | None = None
-    intervention_id: int | None = None
-
-    @property
-    def latency_ticks(self) -> int:
-        return self.started_tick - self.detection.tick
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "id": self.id,
-            "cause": self.detection.cause.value,
-            "solution": self.row.solution.to_dict(),
-            "severity": self.row.severity.to_dict(),
-            "tree": self.tree,
-            "detected_at": self.detection.sim_time,
-            "started_at": self.started_at,
-            "finished_at": self.finished_at,
-            "latency_ticks": self.latency_ticks,
-            "outcome": self.outcome.value,
-            "instructions": self.instructions,
-            "traversed_cells": [list(c) for c in self.traversed_cells],
-            "details": self.details,
-            "intervention_id": self.intervention_id,
-        }
-
-
-@dataclass
-class Intervention:
-    """A request for a person's help."""
-
-    id: int
-    cause: str
-    message: str
-    raised_at: float
-    response_id: int | None = None
-    acked_at: float | None = None
-    acked_by: str | None = None
-    resumed_at: float | None = None
-
-    @property
-    def acknowledged(self) -> bool:
-        return self.acked_at is not None
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "id": self.id,
-            "cause": self.cause,
-            "message": self.message,
-            "raised_at": self.raised_at,
-            "acked_at": self.acked_at,
-            "acked_by": self.acked_by,
-            "resumed_at": self.resumed_at,
-            "response_id": self.response_id,
-        }
-
-
-class InterventionError(ValueError):
-    """An acknowledgement that does not match a pending intervention."""
-
-
-# ---------------------------------------------------------------------------------------------
-# The controller
-# ---------------------------------------------------------------------------------------------
 
 
 class RecoveryController:
@@ -588,61 +492,3 @@ class RecoveryController:
             self.publish(
                 event_type(sim_time=self._sim_time, wall_time=self._wall_clock(), **fields)
             )
-
-
-# ---------------------------------------------------------------------------------------------
-# Routes that keep off moved anomalies
-# ---------------------------------------------------------------------------------------------
-
-
-def planners_avoiding(
-    grid: GridMap, keep_clear: Callable[[], Collection[Cell]], planner: str | None = None
-) -> tuple[
-    Callable[[Cell, frozenset[Cell]], list[Instruction]], Callable[[Cell, Cell], list[Cell]]
-]:
-    """`plan_route` and `path_to` for the executor that plan on the map without the cells
-    `keep_clear()` returns (`RecoveryController.keep_clear_cells`), so the replanned route and
-    the trip to the dock go around a cable that a recovery pushed out of the way.
-
-    Those cells are either cleaned already or were swept by the recovery, so dropping them from
-    the plan's targets loses nothing; ones not cleaned yet stay targets of a coverage plan. The
-    start (and a path's goal) stays free even when it is
-    one of them: a cable sweep ends with the robot beside the cable, often in one of the cells
-    the cable now touches, and blocking the start made every plan fall back to the whole map,
-    whose route then ran straight over the cable. Falls back to the whole map only when the
-    robot or the goal would be cut off.
-    """
-    from app.pipeline.planning import coverage as planning
-
-    name = planner or planning.DEFAULT_PLANNER
-
-    def narrowed(*keep_free: Cell) -> GridMap:
-        cells = [
-            c for c in keep_clear() if grid.in_bounds(c) and c != grid.dock and c not in keep_free
-        ]
-        if not cells:
-            return grid
-        free = grid.free.copy()
-        for cell in cells:
-            free[cell] = False
-        return replace(grid, free=free)
-
-    def plan_route(start: Cell, cleaned: frozenset[Cell]) -> list[Instruction]:
-        # Cells under the cable that still need cleaning stay targets: the executor drives
-        # onto them below the brush's jam speed (CAUTION_SPEED), so coverage can still be full.
-        dirty = [c for c in keep_clear() if c not in cleaned]
-        for candidate in (narrowed(start, *dirty), grid):
-            try:
-                plan = planning.plan_coverage(candidate, start, cleaned=cleaned, planner=name)
-            except ValueError:
-                continue
-            return moves_to_instructions(start, plan.moves)
-        raise ValueError(f"no coverage plan from {start} on map {grid.name!r}")
-
-    def path_to(a: Cell, b: Cell) -> list[Cell]:
-        try:
-            return planning.shortest_path(narrowed(a, b), a, b)
-        except ValueError:
-            return planning.shortest_path(grid, a, b)
-
-    return plan_route, path_to

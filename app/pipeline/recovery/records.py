@@ -1,0 +1,109 @@
+"""Recovery records: what the run JSON keeps of every response and intervention.
+
+`ResponseRecord` is one response to one detection (which FMEA row answered it, the tree and its
+instructions, how it ended); `Intervention` is one request for a person's help and its
+acknowledgement. The recovery controller fills them in as it goes; `to_dict` gives the run
+JSON's `recoveries` and `interventions` entries.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any
+
+from app.maps import Cell
+from app.pipeline.detection.base import Detection
+from app.pipeline.recovery.fmea import FmeaRow
+
+
+class ResponseOutcome(StrEnum):
+    """How a response ended."""
+
+    RUNNING = "running"
+    """Not finished yet."""
+    SUCCEEDED = "succeeded"
+    """The recovery tree succeeded (or, for a manual solution, the person acknowledged)."""
+    FAILED = "failed"
+    """The recovery tree failed; a manual intervention was raised."""
+    ABORTED = "aborted"
+    """Stopped by a more urgent detection (a flip during a recovery)."""
+    NO_RESPONDER = "no_responder"
+    """The FMEA solution has no responder yet; a manual intervention was raised."""
+    UNPLANNED = "unplanned"
+    """The responder could not make a plan; a manual intervention was raised."""
+
+
+@dataclass
+class ResponseRecord:
+    """One response to one detection."""
+
+    id: int
+    detection: Detection
+    row: FmeaRow
+    tree: str
+    started_at: float
+    started_tick: int
+    instructions: int = 0
+    traversed_cells: tuple[Cell, ...] = ()
+    details: dict[str, Any] = field(default_factory=dict)
+    keep_clear: bool = False
+    outcome: ResponseOutcome = ResponseOutcome.RUNNING
+    finished_at: float | None = None
+    intervention_id: int | None = None
+
+    @property
+    def latency_ticks(self) -> int:
+        return self.started_tick - self.detection.tick
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "cause": self.detection.cause.value,
+            "solution": self.row.solution.to_dict(),
+            "severity": self.row.severity.to_dict(),
+            "tree": self.tree,
+            "detected_at": self.detection.sim_time,
+            "started_at": self.started_at,
+            "finished_at": self.finished_at,
+            "latency_ticks": self.latency_ticks,
+            "outcome": self.outcome.value,
+            "instructions": self.instructions,
+            "traversed_cells": [list(c) for c in self.traversed_cells],
+            "details": self.details,
+            "intervention_id": self.intervention_id,
+        }
+
+
+@dataclass
+class Intervention:
+    """A request for a person's help."""
+
+    id: int
+    cause: str
+    message: str
+    raised_at: float
+    response_id: int | None = None
+    acked_at: float | None = None
+    acked_by: str | None = None
+    resumed_at: float | None = None
+
+    @property
+    def acknowledged(self) -> bool:
+        return self.acked_at is not None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "cause": self.cause,
+            "message": self.message,
+            "raised_at": self.raised_at,
+            "acked_at": self.acked_at,
+            "acked_by": self.acked_by,
+            "resumed_at": self.resumed_at,
+            "response_id": self.response_id,
+        }
+
+
+class InterventionError(ValueError):
+    """An acknowledgement that does not match a pending intervention."""
