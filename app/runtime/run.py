@@ -37,10 +37,11 @@ from typing import Any
 import numpy as np
 
 from app.maps import Cell, GridMap, doorway_of, find_doorways, load_map
-from app.pipeline.behaviour.executor import CONTROL_HZ, Executor, ExecutorMode, cell_centre_reached
+from app.pipeline.behaviour.executor import CONTROL_HZ, Executor, ExecutorMode
 from app.pipeline.behaviour.recovery_trees import MOVE_CABLE, all_trees, known_tree_names
 from app.pipeline.behaviour.trees import TREES
 from app.pipeline.control.follower import FollowerConfig
+from app.pipeline.control.footprint import cell_centre_reached
 from app.pipeline.detection.bank import DetectorBank, build_detectors
 from app.pipeline.detection.base import Cause, Observation
 from app.pipeline.detection.oracle import InjectedAnomaly, cells_along

@@ -25,7 +25,6 @@ function of a `TreeSpec`. Instructions with `cleans=False` do not add to the cle
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable, Collection, Mapping
 from enum import StrEnum
@@ -33,7 +32,6 @@ from enum import StrEnum
 import py_trees
 from py_trees.common import Status
 
-from app.geometry import ROBOT_RADIUS_M
 from app.maps import Cell, GridMap
 from app.pipeline.behaviour import blackboard as keys
 from app.pipeline.behaviour.behaviours import BehaviourContext, GoTo
@@ -41,6 +39,7 @@ from app.pipeline.behaviour.instructions import Instruction, InstructionKind
 from app.pipeline.behaviour.trees import TREES, VACUUM_COVERAGE, TreeBuilder, TreeSpec
 from app.pipeline.control.clearance import ClearanceMap
 from app.pipeline.control.follower import FollowerConfig, MotionController
+from app.pipeline.control.footprint import body_ahead_touches, cell_centre_reached
 from app.pipeline.events import (
     ErrorStateEnded,
     ErrorStateEntered,
@@ -55,19 +54,12 @@ from app.pipeline.robot_io import RobotIO
 
 CONTROL_HZ = 20.0
 """Control and tree tick rate in sim time (the run loop steps 25 x 2 ms of physics per tick)."""
-CLEANED_RADIUS_FRACTION = 0.4
-"""A cell counts as cleaned once the robot's centre passes within this fraction of a cell side
-of the cell's centre: the centre then lies under the 0.35 m body, 3.5 cm or more inside its rim
-(0.14 m at 0.35 m cells; the follower's corner cutting was measured to stay within 0.11 m)."""
 
 CAUTION_SPEED = 0.15
 """m/s: the speed cap while the robot's footprint ahead touches a keep-clear cell (a cable a
 recovery pushed aside). A brush roll draws a cable in when it meets it at speed (the sim's jam
 rule: 0.2 m/s forward); routes keep off those cells, but the follower cuts corners and a
 recovery can end beside the cable, so near one the robot slows as a careful vacuum does."""
-CAUTION_AHEAD_M = 0.40
-"""How far ahead of its centre (m) the footprint is checked for keep-clear cells: stopping
-distance plus one control tick at cruise, and the body's radius."""
 
 
 class ExecutorMode(StrEnum):
@@ -87,18 +79,6 @@ class ExecutorMode(StrEnum):
     """The coverage tree succeeded: every instruction done, robot back at the dock."""
     FAILED = "failed"
     """The coverage tree failed (a goal could not be reached or planning failed)."""
-
-
-def cell_centre_reached(grid: GridMap, x: float, y: float) -> Cell | None:
-    """The cell whose centre region (see CLEANED_RADIUS_FRACTION) holds point (x, y), if any."""
-    cell = grid.world_to_cell(x, y)
-    if not grid.in_bounds(cell):
-        return None
-    cx, cy = grid.cell_to_world(cell)
-    limit = CLEANED_RADIUS_FRACTION * grid.cell_size
-    if (x - cx) ** 2 + (y - cy) ** 2 <= limit * limit:
-        return cell
-    return None
 
 
 class Executor:
@@ -351,21 +331,7 @@ class Executor:
         cells = self.keep_clear()
         if not cells:
             return False
-        pose = self.robot.pose()
-        cos_y, sin_y = math.cos(pose.yaw), math.sin(pose.yaw)
-        radius = ROBOT_RADIUS_M
-        for ahead in (0.0, 0.1, 0.2, 0.3, CAUTION_AHEAD_M - radius):
-            for side in (-radius, 0.0, radius):
-                x = pose.x + cos_y * ahead - sin_y * side
-                y = pose.y + sin_y * ahead + cos_y * side
-                if self.grid.world_to_cell(x, y) in cells:
-                    return True
-            # The front rim.
-            x = pose.x + cos_y * (ahead + radius)
-            y = pose.y + sin_y * (ahead + radius)
-            if self.grid.world_to_cell(x, y) in cells:
-                return True
-        return False
+        return body_ahead_touches(self.grid, self.robot.pose(), cells)
 
     def _track_cleaned(self) -> None:
         if self.mode is ExecutorMode.ERROR_TREE:

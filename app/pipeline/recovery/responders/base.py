@@ -14,8 +14,8 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 from app.maps import Cell, GridMap
-from app.pipeline.behaviour.executor import cell_centre_reached
 from app.pipeline.behaviour.instructions import Instruction, InstructionKind, Move
+from app.pipeline.control.footprint import cell_centre_reached
 from app.pipeline.detection.base import Detection
 from app.pipeline.planning.coverage import shortest_path
 from app.pipeline.recovery.fmea import Solution
