@@ -11,7 +11,7 @@ Tables 6.2-6.4 measure the same: 14.33 s per doorway met without replanning).
 
 --json makes the last stdout line {"results": [{"map", "case", "replan", "success", ...,
 "overhead_s", "overhead_per_recovery_s"}, ...]}.
-Targets (issue [4]): every run success with coverage 1.0, docked; with replanning the doorway and
+Targets: every run success with coverage 1.0, docked; with replanning the doorway and
 cable runs take less sim time than without.
 """
 

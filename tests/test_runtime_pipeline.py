@@ -2,7 +2,7 @@
 small text map, the run JSON's records, the ack and inject_detection commands, determinism.
 
 Whole bundled-map runs live in bench/recovery.py; these use an 8x12-cell map so the suite stays
-fast (about 25 s).
+fast.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ sim time; the run loop calls `tick()`): first the tree, whose behaviours poll an
 then the controller, which turns the current goal into one velocity command. It also keeps the
 pipeline's own estimate of the cells cleaned so far, from the pose `RobotIO` gives it.
 
-Error-state API (what a responder, issue [4], uses)::
+Error-state API (what the recovery controller uses)::
 
     executor.enter_error_state("cable")       # pause coverage: tree stopped, robot stopped,
                                               # the unfinished instructions are kept

@@ -3,8 +3,8 @@
 `vacuum_coverage` is the dissertation's default tree (its Figure 4.4): plan the route, then
 process route / go to / check finished until every instruction is done, then return to the dock.
 `run_instructions` is the same loop without planning or docking: the generic way to execute a
-list of instructions handed over by a responder. The recovery trees of [4] are added to the
-registry the executor is given (`{**TREES, **RECOVERY_TREES}`), never by import-time magic.
+list of instructions handed over by a responder. The recovery trees are added to the registry
+the executor is given (`{**TREES, **RECOVERY_TREES}`), never by import-time magic.
 """
 
 from __future__ import annotations

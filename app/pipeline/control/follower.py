@@ -100,9 +100,9 @@ class FollowerConfig:
     """A turn-in-place goal is done within this heading error (rad)."""
     drive_stall_s: float = 1.0
     """A DRIVE goal that gains less than 5 mm in this long has stalled (a wall) and ends.
-    Measured on the cable sweeps (bench/recovery.py): 3.0 s spent up to 25 s of a 6-cell sweep
-    waiting at strokes that had already stopped (bookstore 186 -> 170 s with replanning);
-    5 mm in 1 s is 4 % of what a stroke at 0.12 m/s drives in that time."""
+    Measured on the cable sweeps (bench/recovery.py): with a 3 s window a sweep spent a large
+    part of its time waiting at strokes that had already stopped against the wall; 5 mm in 1 s
+    is 4 % of what a stroke at 0.12 m/s drives in that time."""
     heading_gain: float = 3.0
     """Proportional gain (1/s) for turn and heading-hold goals."""
     control_dt: float = 0.05

@@ -33,9 +33,8 @@ PathFn = Callable[[Cell, Cell], list[Cell]]
 
 TURN_COST_MOVES = 0.5
 """What a 90-degree turn costs, in grid moves of drive time. Measured on the headless runs
-(bench/run.py): custom_house takes 567 s for 424 moves and 132 turns, 495 s of which is the
-moves at the 0.30 m/s cruise over 0.35 m cells; the other 72 s over 132 turns is 0.55 s a turn,
-about half of a move's 1.17 s."""
+(bench/run.py): take away the moves at the 0.30 m/s cruise over 0.35 m cells from a run's sim
+time, and what is left, shared over its turns, is about half a move's time per turn."""
 
 
 def route_cost(cells: list[Cell]) -> float:

@@ -75,10 +75,9 @@ def choose_replan(
     the recovery interrupted, repaired by `repair_route` (cleaned stretches cut short, `avoid`
     cells routed around). The cheaper by `route_cost` wins; a tie keeps the fresh plan (ties
     come after a flip, where the robot is set down on its route; measured both ways on
-    bench/recovery.py, keeping the old route on a tie was slower overall: custom_house
-    doorways 659 s against 650 s, all three 859 s against 838 s). An old route that cannot be
-    walked any more (a path finder found no way) leaves the fresh plan, which is complete on
-    its own.
+    bench/recovery.py, keeping the old route on a tie made the runs slower overall). An old
+    route that cannot be walked any more (a path finder found no way) leaves the fresh plan,
+    which is complete on its own.
     """
     from app.pipeline.behaviour.instructions import Instruction, moves_to_instructions
 
