@@ -38,9 +38,14 @@ def obs(
     )
 
 
+STRANDED_TILT_RAD = 0.04
+"""How far a robot stranded on a threshold tilts on the landed model (DESIGN.md section 4)."""
+
+
 def test_wheels_off_ground_fires_once_per_flip():
     d = WheelsOffGroundDetector()
-    assert d.detect(obs(0, tilt=0.35)) is None  # a stranded robot tilts ~0.13 rad
+    assert d.detect(obs(0, tilt=STRANDED_TILT_RAD)) is None  # stranded is not flipped
+    assert d.detect(obs(0, tilt=0.35)) is None  # nor is a tilt just inside the limit
     first = d.detect(obs(1, tilt=0.45))
     assert first is not None and first.cause is Cause.WHEELS_OFF_GROUND
     assert first.evidence["rule"] == "tilt" and first.tick == 1

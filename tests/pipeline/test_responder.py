@@ -9,9 +9,10 @@ from pathlib import Path
 import pytest
 from py_trees.common import Status
 
+from app.geometry import ROBOT_RADIUS_M
 from app.maps import GridMap
 from app.pipeline.behaviour.executor import Executor, ExecutorMode
-from app.pipeline.behaviour.instructions import InstructionKind
+from app.pipeline.behaviour.instructions import InstructionKind, Move
 from app.pipeline.behaviour.recovery_trees import all_trees, known_tree_names
 from app.pipeline.detection.bank import build_detectors
 from app.pipeline.detection.base import Cause, Detection, DetectionSource, Observation
@@ -23,6 +24,7 @@ from app.pipeline.recovery.controller import RecoveryController, ResponderState
 from app.pipeline.recovery.fmea import load_fmea
 from app.pipeline.recovery.records import InterventionError, ResponseOutcome
 from app.pipeline.recovery.responders import default_responders
+from app.pipeline.recovery.responders.base import HEADING_OF_MOVE
 from app.pipeline.robot_io import Contacts, ImuReading, Pose2D
 
 FMEA = load_fmea(Path(__file__).resolve().parents[2] / "fmea.json", known_trees=known_tree_names())
@@ -236,8 +238,11 @@ def test_a_cause_without_an_fmea_row_is_only_recorded():
 # ---------------------------------------------------------------------------------------------
 
 
-def run_headless(grid, anomalies, *, replan, flip_at=None, max_ticks=20000):
-    """The loop the runtime runs: observe, detect, respond, execute, step (20 Hz)."""
+def run_headless(grid, anomalies, *, replan, flip_at=None, max_ticks=20000, watch=None):
+    """The loop the runtime runs: observe, detect, respond, execute, step (20 Hz).
+
+    `watch(executor, controller, robot)` is called after every step.
+    """
     robot = KinematicRobot(grid)
     bank = build_detectors(anomalies)
     holder: dict[str, RecoveryController] = {}
@@ -279,6 +284,8 @@ def run_headless(grid, anomalies, *, replan, flip_at=None, max_ticks=20000):
             )
         ex.tick()
         robot.advance(0.05)
+        if watch is not None:
+            watch(ex, ctl, robot)
         if ex.mode in (ExecutorMode.FINISHED, ExecutorMode.FAILED):
             break
     return ex, ctl, robot
@@ -301,18 +308,90 @@ def test_doorway_run_crosses_straight_and_replanning_is_faster():
     assert results[True] < results[False]
 
 
-def test_cable_run_pushes_it_away_and_replanning_is_faster():
+class CableRunWatch:
+    """What the kinematic robot shows of a cable recovery: its poses while the move_cable tree
+    runs, the cell it stands in when the tree ends, and each coverage plan made after that."""
+
+    def __init__(self, grid: GridMap) -> None:
+        self.grid = grid
+        self.sweep: list[Pose2D] = []
+        self.end_cell: tuple[int, int] | None = None
+        self.replans: list[dict] = []
+
+    def __call__(self, ex: Executor, ctl: RecoveryController, robot: KinematicRobot) -> None:
+        if ex.mode is ExecutorMode.ERROR_TREE and ex.error_tree_name == "move_cable":
+            self.sweep.append(robot.pose())
+        elif self.sweep and self.end_cell is None:
+            # The tree finished on this tick; the robot was stopped where it ended.
+            pose = robot.pose()
+            self.end_cell = self.grid.world_to_cell(pose.x, pose.y)
+        if ex.plans > 1 + len(self.replans):
+            self.replans.append(
+                {
+                    "start": ex.context.current_cell(),
+                    "cleaned": frozenset(ex.cleaned),
+                    "cells": {i.cell for i in ex.instructions if i.cell is not None},
+                    "moves": len(ex.instructions),
+                }
+            )
+
+
+def stroke_reaches_across(grid: GridMap, sweep: list[Pose2D], cable_cell, push: Move) -> bool:
+    """Whether a stroke (the robot driving forwards in the push direction) in line with
+    `cable_cell` (centre within half a cell across the push direction) took the rim past the
+    cable cell's far edge. Steps along the cable between strokes do not count."""
+    heading = HEADING_OF_MOVE[push]
+    ux, uy = math.cos(heading), math.sin(heading)
+    cx, cy = grid.cell_to_world(cable_cell)
+    far_edge = grid.cell_size / 2
+    for before, pose in zip(sweep, sweep[1:], strict=False):
+        mx, my = pose.x - before.x, pose.y - before.y
+        forwards, sideways = mx * ux + my * uy, abs(-uy * mx + ux * my)
+        if forwards <= sideways:
+            continue
+        dx, dy = pose.x - cx, pose.y - cy
+        across = abs(-uy * dx + ux * dy)
+        if across <= grid.cell_size / 2 and dx * ux + dy * uy + ROBOT_RADIUS_M > far_edge:
+            return True
+    return False
+
+
+def test_cable_run_sweeps_across_the_whole_cable_and_replans_over_the_dirty_cells():
+    """The kinematic robot cannot move a cable (the oracle is told it moved as planned), so
+    this checks what the robot's own motion shows: the strokes, where it ends, the new route."""
     grid = GridMap.from_text(
         "\n".join(["##########", "#D.......#"] + ["#........#"] * 6 + ["##########"])
     )
-    cable = [InjectedAnomaly("cable", Cause.CABLE, {(4, c) for c in range(2, 7)})]
+    cable_cells = {(4, c) for c in range(2, 7)}
+    cable = [InjectedAnomaly("cable", Cause.CABLE, cable_cells)]
     results = {}
     for replan in (True, False):
-        ex, ctl, robot = run_headless(grid, cable, replan=replan)
+        watch = CableRunWatch(grid)
+        ex, ctl, robot = run_headless(grid, cable, replan=replan, watch=watch)
         assert ex.mode is ExecutorMode.FINISHED
         assert ex.cleaned >= set(grid.reachable_cells())
         (recovery,) = ctl.report()["recoveries"]
-        assert recovery["outcome"] == "succeeded"
+        assert (recovery["cause"], recovery["tree"]) == ("cable", "move_cable")
+        assert recovery["outcome"] == "succeeded" and recovery["latency_ticks"] == 0
+        details = recovery["details"]
+        assert details["cable_cells"] == [list(c) for c in sorted(cable_cells)]
+        # At every station along the cable a stroke took the rim past the cable's far edge.
+        push = Move(details["push"])
+        assert all(stroke_reaches_across(grid, watch.sweep, c, push) for c in cable_cells)
+        (detection,) = ctl.report()["detections"]
+        detected_at = tuple(detection["robot_cell"])
+        if replan:
+            # No trip back: a new route over the cells not yet cleaned starts where it ended.
+            assert watch.end_cell == tuple(details["return_cell"])
+            (plan,) = watch.replans
+            assert plan["start"] == watch.end_cell
+            dirty = set(grid.reachable_cells()) - plan["cleaned"]
+            assert plan["cleaned"] and dirty <= plan["cells"]
+            assert plan["moves"] < len(grid.reachable_cells())  # not the whole room again
+        else:
+            # Back to the cell it was detected from; the old route's instructions carry on.
+            assert watch.end_cell == detected_at == tuple(details["return_cell"])
+            assert watch.replans == []
         results[replan] = robot.sim_time
     assert results[True] < results[False]
 
@@ -362,13 +441,19 @@ def start_cable_recovery():
     return grid, ex, cable, bank, ctl
 
 
-def test_keep_clear_cells_follow_the_moved_cable():
+def test_keep_clear_cells_pin_the_oracle_feed_of_live_cable_vertices():
+    """Pins a leak of ground truth, on purpose: in oracle mode the runtime keeps handing the
+    cable oracle the cells of the cable's live sim vertices (`set_anomalies` whenever the cable
+    moves), and keep-clear cells, so every later route, follow them. The pipeline may know an
+    anomaly only at the moment the oracle fires (DESIGN.md, "What the pipeline may know"); a
+    later change removes this feed, and this test then has to change with it, visibly."""
     grid, ex, cable, bank, ctl = start_cable_recovery()
     # While the recovery runs, the cable being pushed is kept clear of (caution speed).
     assert ctl.keep_clear_cells() == cable.cells
     ex.error_tree_status = Status.SUCCESS
     ctl.tick(observe(2))
-    assert ctl.keep_clear_cells() == cable.cells  # the bank's cells (the runtime refreshes them)
+    assert ctl.keep_clear_cells() == cable.cells  # the oracle's cells, not the expected ones
+    # The runtime's feed: the cable's live vertices now lie in other cells.
     moved = InjectedAnomaly("c", Cause.CABLE, {(6, c) for c in range(2, 7)})
     bank.oracle(Cause.CABLE).set_anomalies([moved])
     assert ctl.keep_clear_cells() == moved.cells

@@ -23,7 +23,8 @@ class WheelsOffGroundDetector:
     """
 
     tilt_limit: float = 0.4
-    """Radians; the dissertation's 0.4 rad in x or y. A stranded robot tilts ~0.13 rad."""
+    """Radians; the dissertation's 0.4 rad in x or y. A robot stranded on a threshold tilts
+    ~0.04 rad on the landed model (DESIGN.md section 4), far below it."""
     contact_loss_s: float = 0.2
     """How long every wheel must be off the floor before that alone counts (bumps are shorter)."""
     cause: Cause = field(default=Cause.WHEELS_OFF_GROUND, init=False)
