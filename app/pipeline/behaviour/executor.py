@@ -325,7 +325,7 @@ class Executor:
         self.motion.tick()
 
     def _near_keep_clear(self) -> bool:
-        """Whether the body, now or up to CAUTION_AHEAD_M ahead, overlaps a keep-clear cell."""
+        """Whether the body, now or just ahead, overlaps a keep-clear cell (body_ahead_touches)."""
         if self.keep_clear is None or not self.motion.active:
             return False
         cells = self.keep_clear()
