@@ -47,7 +47,7 @@ class Settings(BaseSettings):
     scene_hz: float = Field(30.0, gt=0, le=60)
     """Upper bound of viser scene updates per wall second."""
     snapshot_hz: float = Field(8.0, ge=1, le=30)
-    """Snapshots pushed to each websocket client per wall second (the issue asks 5-10)."""
+    """Snapshots pushed to each websocket client per wall second."""
     lidar_rays: bool = False
     """Draw the lidar rays in the 3D view."""
 

@@ -644,3 +644,20 @@ def doorway_of(grid: GridMap, cell: Cell, doorways: list[Doorway] | None = None)
         if cell in door.cells:
             return door
     return None
+
+
+def cells_along(grid: GridMap, points: np.ndarray, *, spacing: float = 0.02) -> frozenset[Cell]:
+    """In-bounds cells a polyline of world points (N, 2 or 3) passes through, sampled every
+    `spacing` metres (for a cable's current cells from its vertices)."""
+    pts = np.asarray(points, dtype=float)[:, :2]
+    cells: set[Cell] = set()
+    if len(pts) == 1:
+        pts = np.vstack([pts, pts])
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        count = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
+        for k in range(count + 1):
+            x, y = a + (b - a) * (k / count)
+            cell = grid.world_to_cell(float(x), float(y))
+            if grid.in_bounds(cell):
+                cells.add(cell)
+    return frozenset(cells)

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from app.anomalies import ANOMALY_KINDS
+from app.geometry import ROBOT_RADIUS_M
 from app.maps import Cell, GridMap
 
 if TYPE_CHECKING:
@@ -60,7 +61,6 @@ _ROBOT_RGB = (30, 41, 59)
 _HEADING_RGB = (250, 204, 21)
 _LIDAR_RGB = (220, 38, 38)
 
-ROBOT_RADIUS = 0.175
 ROBOT_HEIGHT = 0.09
 
 
@@ -228,7 +228,7 @@ class SceneView:
         self._robot = robot
         scene.add_cylinder(
             "/robot/body",
-            radius=ROBOT_RADIUS,
+            radius=ROBOT_RADIUS_M,
             height=ROBOT_HEIGHT,
             color=_ROBOT_RGB,
             position=(0.0, 0.0, ROBOT_HEIGHT / 2),

@@ -6,7 +6,6 @@ moves with the physics (the robot pushes it), so its live vertices say where it 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -24,7 +23,7 @@ from app.anomalies.base import (
     check_floor_cell,
     check_request_cell,
 )
-from app.maps import Cell, GridMap
+from app.maps import Cell, GridMap, cells_along
 
 CABLE_MIN_CELLS = 2
 CABLE_MAX_CELLS = 10
@@ -35,7 +34,7 @@ class Cable:
     """A loose cable lying through the centres of `cells` (contiguous 4-neighbours, 2-10 cells).
 
     20 mm thick by default like the dissertation's Gazebo cable: thinner cables slide under the
-    1 cm belly clearance, so the robot's bevel cannot push them (DESIGN.md section 4).
+    1 cm belly clearance, so the robot's bevel cannot push them (docs/simulation.md).
     """
 
     kind: ClassVar[str] = "cable"
@@ -208,23 +207,6 @@ def cable_ahead(
         "give 'start' and 'end' cells",
         field="type",
     )
-
-
-def cells_along(grid: GridMap, points: np.ndarray, *, spacing: float = 0.02) -> frozenset[Cell]:
-    """In-bounds cells a polyline of world points (N, 2 or 3) passes through, sampled every
-    `spacing` metres (for a cable's current cells from its vertices)."""
-    pts = np.asarray(points, dtype=float)[:, :2]
-    cells: set[Cell] = set()
-    if len(pts) == 1:
-        pts = np.vstack([pts, pts])
-    for a, b in zip(pts[:-1], pts[1:], strict=True):
-        count = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
-        for k in range(count + 1):
-            x, y = a + (b - a) * (k / count)
-            cell = grid.world_to_cell(float(x), float(y))
-            if grid.in_bounds(cell):
-                cells.add(cell)
-    return frozenset(cells)
 
 
 CABLE = CableKind()

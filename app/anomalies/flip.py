@@ -16,7 +16,7 @@ class Flip:
     added; `direction` +1 rolls to the right (clockwise seen from behind), -1 to the left.
 
     12 N m for 0.1 s lands the calibrated robot on its back (tilt pi) from rest; 0.25 s (the
-    figure in DESIGN.md) spins it a full turn and back onto its wheels.
+    figure in the first design notes) spins it a full turn and back onto its wheels.
     """
 
     kind: ClassVar[str] = "flip"

@@ -1,6 +1,6 @@
 """Request and response bodies of the REST API and the websocket (pydantic models).
 
-These models are the contract the issue fixes: every JSON key the dashboard, the tests and
+These models are the API's contract: every JSON key the dashboard, the tests and
 outside clients rely on is declared here once, and OpenAPI (/docs) is generated from them.
 Cells are `[row, col]` pairs with row 0 at the top of the map; poses are world metres.
 """

@@ -7,14 +7,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from app.maps import Cell, GridMap
-from app.pipeline.behaviour.executor import Executor, path_finder, plan_route_with
+from app.pipeline.behaviour.executor import Executor
 from app.pipeline.behaviour.recovery_trees import MOVE_CABLE, all_trees, known_tree_names
 from app.pipeline.behaviour.trees import TREES
 from app.pipeline.control.follower import FollowerConfig
-from app.pipeline.detection.detectors import DetectorBank, build_detectors
+from app.pipeline.detection.bank import DetectorBank, build_detectors
 from app.pipeline.events import Event, EventBus
-from app.pipeline.recovery.controller import Intervention, RecoveryController, planners_avoiding
+from app.pipeline.planning.route_planners import path_finder, plan_route_with, planners_avoiding
+from app.pipeline.recovery.controller import RecoveryController
 from app.pipeline.recovery.fmea import FmeaTable, load_fmea
+from app.pipeline.recovery.records import Intervention
 from app.pipeline.recovery.responders import default_responders
 from app.pipeline.recovery.responders.cable import CableResponder, SweepPushParams
 from app.pipeline.robot_io import RobotIO

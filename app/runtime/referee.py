@@ -14,6 +14,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from enum import StrEnum
 
+from app.geometry import tilt_from_quat
 from app.maps import Cell, GridMap
 from app.pipeline.robot_io import RobotIO
 
@@ -52,12 +53,6 @@ class AnomalyCells:
 
     label: FailureReason
     cells: tuple[Cell, ...]
-
-
-def tilt_of(quat: tuple[float, float, float, float]) -> float:
-    """Angle (rad) between the body's up axis and world up, from a (w, x, y, z) quaternion."""
-    _, qx, qy, _ = quat
-    return math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (qx * qx + qy * qy))))
 
 
 class Referee:
@@ -122,7 +117,7 @@ class Referee:
         if watch_tilt:
             imu = robot.imu()
             wheels = robot.contacts().wheels_on_floor
-            tilted = tilt_of(imu.quat) > self.tilt_limit
+            tilted = tilt_from_quat(imu.quat) > self.tilt_limit
             if tilted or not any(wheels):
                 if self._tipped_since is None:
                     self._tipped_since = now
@@ -138,7 +133,7 @@ class Referee:
                         reason,
                         now,
                         cell,
-                        f"tilt {tilt_of(imu.quat):.2f} rad, wheels on floor {wheels}",
+                        f"tilt {tilt_from_quat(imu.quat):.2f} rad, wheels on floor {wheels}",
                     )
             else:
                 self._tipped_since = None

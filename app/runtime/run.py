@@ -27,17 +27,15 @@ from typing import Any
 from app.anomalies import ANOMALY_KINDS, AnomalyEntry, KindContext, PlacementError
 from app.config import Settings
 from app.maps import Cell, GridMap, find_doorways, load_map
-from app.pipeline.behaviour.executor import CONTROL_HZ, ExecutorMode, cell_centre_reached
+from app.pipeline.behaviour.executor import CONTROL_HZ, ExecutorMode
 from app.pipeline.behaviour.recovery_trees import MOVE_CABLE
 from app.pipeline.control.follower import FollowerConfig
-from app.pipeline.detection.detectors import Cause, Observation
+from app.pipeline.control.footprint import cell_centre_reached
+from app.pipeline.detection.base import Cause, Observation
 from app.pipeline.events import AnomalyChanged, Event, EventBus, RunFinished, StateChanged
-from app.pipeline.recovery.controller import (
-    Intervention,
-    InterventionError,
-    ResponderState,
-)
+from app.pipeline.recovery.controller import ResponderState
 from app.pipeline.recovery.fmea import FmeaTable
+from app.pipeline.recovery.records import Intervention, InterventionError
 from app.runtime.build import build_pipeline, load_run_fmea
 from app.runtime.owner import CommandHandler, CommandQueue, OwnerThread, RateMeter
 from app.runtime.referee import FailureReason, Referee, Verdict

@@ -11,7 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from app.anomalies import ANOMALY_KINDS, KindContext
-from app.pipeline.detection.detectors import Cause, DetectorBank, InjectedAnomaly
+from app.pipeline.detection.bank import DetectorBank
+from app.pipeline.detection.base import Cause
+from app.pipeline.detection.oracle import InjectedAnomaly
 from app.runtime.referee import AnomalyCells, FailureReason
 from app.runtime.schedule import AnomalySchedule
 from app.sim.simulator import Simulator

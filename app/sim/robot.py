@@ -1,7 +1,7 @@
 """The robot vacuum model: chassis, sprung drive wheels, caster, brush, sensors.
 
 `VacuumParams` holds every physical figure of the vacuum, with defaults that reproduce the
-calibration recorded in DESIGN.md section 4 (measured with mujoco 4.0.1): a 0.35 m, 3.5 kg disc
+calibration recorded in docs/simulation.md (measured with mujoco 4.0.1): a 0.35 m, 3.5 kg disc
 with a bevelled 8 cm chassis 1 cm off the floor, two wheels on sprung suspension with 7.5 mm of
 drop left at rest, and a low-friction caster. `add_vacuum` adds it to an `MjSpec`.
 
@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from app.geometry import ROBOT_RADIUS_M
 from app.sim import constants as names
 
 
@@ -24,7 +25,7 @@ from app.sim import constants as names
 class VacuumParams:
     """Physical figures of the vacuum (SI units: metres, kilograms, newtons, seconds)."""
 
-    radius: float = 0.175
+    radius: float = ROBOT_RADIUS_M
     chassis_mass: float = 3.2
     # Centre of mass ahead of the axle so the caster carries about 4 N at rest.
     com_x: float = 0.018

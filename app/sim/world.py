@@ -2,7 +2,7 @@
 
 Walls come from the map's pixel layer (every pixel map_server does not call free is wall),
 merged into few axis-aligned boxes by greedy rectangles: one box per pixel or cell steps 3-7x
-slower (DESIGN.md section 4). Wall pixels farther than `keep_within` from any free pixel are
+slower (docs/simulation.md). Wall pixels farther than `keep_within` from any free pixel are
 dropped, since the robot can never touch them (distance measured as the larger of the row and
 column offsets, so "near" is a square neighbourhood).
 """

@@ -30,7 +30,7 @@ from app.anomalies import (
 from app.anomalies.base import check_request_cell
 from app.anomalies.cable import Cable, validate_cable
 from app.maps import Cell, GridMap
-from app.pipeline.detection.detectors import Cause
+from app.pipeline.detection.base import Cause
 from app.runtime import Run
 from app.runtime.referee import FailureReason
 from app.scenario import Scenario, ScenarioError, check_against_map

@@ -7,19 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from app.maps import GridMap
-from app.pipeline.detection.detectors import (
-    Cause,
-    DetectionSource,
-    DetectorBank,
-    InjectedAnomaly,
-    Observation,
-    OracleDetector,
-    WheelsOffGroundDetector,
-    build_detectors,
-    cells_along,
-    tilt_from_quat,
-)
+from app.maps import GridMap, cells_along
+from app.pipeline.detection.bank import DetectorBank, build_detectors
+from app.pipeline.detection.base import Cause, DetectionSource, Observation
+from app.pipeline.detection.oracle import InjectedAnomaly, OracleDetector
+from app.pipeline.detection.wheels import WheelsOffGroundDetector
 from app.pipeline.robot_io import Contacts, ImuReading, Pose2D
 
 
@@ -46,19 +38,14 @@ def obs(
     )
 
 
-def test_tilt_from_quaternion():
-    assert tilt_from_quat((1.0, 0.0, 0.0, 0.0)) == 0.0
-    assert tilt_from_quat(_roll(0.5)) == pytest.approx(0.5)
-    pitch = (math.cos(0.3), 0.0, math.sin(0.3), 0.0)
-    assert tilt_from_quat(pitch) == pytest.approx(0.6)
-    assert tilt_from_quat(_roll(math.pi)) == pytest.approx(math.pi)
-    # Yaw is not tilt.
-    assert tilt_from_quat((math.cos(1.0), 0.0, 0.0, math.sin(1.0))) == 0.0
+STRANDED_TILT_RAD = 0.04
+"""How far a robot stranded on a threshold tilts on the landed model (DESIGN.md section 4)."""
 
 
 def test_wheels_off_ground_fires_once_per_flip():
     d = WheelsOffGroundDetector()
-    assert d.detect(obs(0, tilt=0.35)) is None  # a stranded robot tilts ~0.13 rad
+    assert d.detect(obs(0, tilt=STRANDED_TILT_RAD)) is None  # stranded is not flipped
+    assert d.detect(obs(0, tilt=0.35)) is None  # nor is a tilt just inside the limit
     first = d.detect(obs(1, tilt=0.45))
     assert first is not None and first.cause is Cause.WHEELS_OFF_GROUND
     assert first.evidence["rule"] == "tilt" and first.tick == 1

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+from app.geometry import tilt_from_quat as tilt_of
 from app.maps import GridMap
 from app.pipeline.kinematic import KinematicRobot
 from app.pipeline.robot_io import Pose2D
-from app.runtime.referee import AnomalyCells, FailureReason, Referee, tilt_of
+from app.runtime.referee import AnomalyCells, FailureReason, Referee
 
 GRID = GridMap.from_text("########\n#......#\n#..D...#\n#......#\n########")
 

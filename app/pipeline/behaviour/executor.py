@@ -5,7 +5,7 @@ sim time; the run loop calls `tick()`): first the tree, whose behaviours poll an
 then the controller, which turns the current goal into one velocity command. It also keeps the
 pipeline's own estimate of the cells cleaned so far, from the pose `RobotIO` gives it.
 
-Error-state API (what a responder, issue [4], uses)::
+Error-state API (what the recovery controller uses)::
 
     executor.enter_error_state("cable")       # pause coverage: tree stopped, robot stopped,
                                               # the unfinished instructions are kept
@@ -25,7 +25,6 @@ function of a `TreeSpec`. Instructions with `cleans=False` do not add to the cle
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable, Collection, Mapping
 from enum import StrEnum
@@ -33,17 +32,14 @@ from enum import StrEnum
 import py_trees
 from py_trees.common import Status
 
-from app.maps import GridMap
+from app.maps import Cell, GridMap
 from app.pipeline.behaviour import blackboard as keys
 from app.pipeline.behaviour.behaviours import BehaviourContext, GoTo
-from app.pipeline.behaviour.instructions import (
-    Cell,
-    Instruction,
-    InstructionKind,
-    moves_to_instructions,
-)
+from app.pipeline.behaviour.instructions import Instruction, InstructionKind
 from app.pipeline.behaviour.trees import TREES, VACUUM_COVERAGE, TreeBuilder, TreeSpec
-from app.pipeline.control.follower import ClearanceMap, FollowerConfig, MotionController
+from app.pipeline.control.clearance import ClearanceMap
+from app.pipeline.control.follower import FollowerConfig, MotionController
+from app.pipeline.control.footprint import body_ahead_touches, cell_centre_reached
 from app.pipeline.events import (
     ErrorStateEnded,
     ErrorStateEntered,
@@ -53,25 +49,17 @@ from app.pipeline.events import (
     TreeFinished,
     TreeStarted,
 )
-from app.pipeline.planning.coverage import moves_of, target_cells
-from app.pipeline.planning.repair import repair_route, route_cost
+from app.pipeline.planning.replan import choose_replan, reroute_around
 from app.pipeline.robot_io import RobotIO
 
 CONTROL_HZ = 20.0
 """Control and tree tick rate in sim time (the run loop steps 25 x 2 ms of physics per tick)."""
-CLEANED_RADIUS_FRACTION = 0.4
-"""A cell counts as cleaned once the robot's centre passes within this fraction of a cell side
-of the cell's centre: the centre then lies under the 0.35 m body, 3.5 cm or more inside its rim
-(0.14 m at 0.35 m cells; the follower's corner cutting was measured to stay within 0.11 m)."""
 
 CAUTION_SPEED = 0.15
 """m/s: the speed cap while the robot's footprint ahead touches a keep-clear cell (a cable a
 recovery pushed aside). A brush roll draws a cable in when it meets it at speed (the sim's jam
 rule: 0.2 m/s forward); routes keep off those cells, but the follower cuts corners and a
 recovery can end beside the cable, so near one the robot slows as a careful vacuum does."""
-CAUTION_AHEAD_M = 0.40
-"""How far ahead of its centre (m) the footprint is checked for keep-clear cells: stopping
-distance plus one control tick at cruise, and the body's radius."""
 
 
 class ExecutorMode(StrEnum):
@@ -91,18 +79,6 @@ class ExecutorMode(StrEnum):
     """The coverage tree succeeded: every instruction done, robot back at the dock."""
     FAILED = "failed"
     """The coverage tree failed (a goal could not be reached or planning failed)."""
-
-
-def cell_centre_reached(grid: GridMap, x: float, y: float) -> Cell | None:
-    """The cell whose centre region (see CLEANED_RADIUS_FRACTION) holds point (x, y), if any."""
-    cell = grid.world_to_cell(x, y)
-    if not grid.in_bounds(cell):
-        return None
-    cx, cy = grid.cell_to_world(cell)
-    limit = CLEANED_RADIUS_FRACTION * grid.cell_size
-    if (x - cx) ** 2 + (y - cy) ** 2 <= limit * limit:
-        return cell
-    return None
 
 
 class Executor:
@@ -349,27 +325,13 @@ class Executor:
         self.motion.tick()
 
     def _near_keep_clear(self) -> bool:
-        """Whether the body, now or up to CAUTION_AHEAD_M ahead, overlaps a keep-clear cell."""
+        """Whether the body, now or just ahead, overlaps a keep-clear cell (body_ahead_touches)."""
         if self.keep_clear is None or not self.motion.active:
             return False
         cells = self.keep_clear()
         if not cells:
             return False
-        pose = self.robot.pose()
-        cos_y, sin_y = math.cos(pose.yaw), math.sin(pose.yaw)
-        radius = 0.175
-        for ahead in (0.0, 0.1, 0.2, 0.3, CAUTION_AHEAD_M - radius):
-            for side in (-radius, 0.0, radius):
-                x = pose.x + cos_y * ahead - sin_y * side
-                y = pose.y + sin_y * ahead + cos_y * side
-                if self.grid.world_to_cell(x, y) in cells:
-                    return True
-            # The front rim.
-            x = pose.x + cos_y * (ahead + radius)
-            y = pose.y + sin_y * (ahead + radius)
-            if self.grid.world_to_cell(x, y) in cells:
-                return True
-        return False
+        return body_ahead_touches(self.grid, self.robot.pose(), cells)
 
     def _track_cleaned(self) -> None:
         if self.mode is ExecutorMode.ERROR_TREE:
@@ -534,122 +496,3 @@ class Executor:
         for node in root.iterate():
             for client in node.blackboards:
                 client.unregister(clear=False)
-
-
-def reroute_around(
-    here: Cell, instructions: list[Instruction], avoid: Collection[Cell]
-) -> list[Instruction]:
-    """The route of `instructions` from `here` without MOVE steps onto `avoid` cells.
-
-    What the dissertation's no-replan mode does after a cable was pushed: keep the remaining
-    order, drop the steps onto the cells the cable lies in now, and reach the next remaining
-    cell by a GO_TO (a shortest path, which the runtime's path finder keeps off those cells).
-    A MOVE whose start is not where the previous step ended becomes a GO_TO as well, as does
-    the first one when the robot is not at its start.
-    """
-    out: list[Instruction] = []
-    at: Cell | None = here
-    for ins in instructions:
-        if ins.kind is InstructionKind.MOVE and ins.cell is not None and ins.move is not None:
-            if ins.cell in avoid:
-                continue
-            dr, dc = ins.move.delta
-            start = (ins.cell[0] - dr, ins.cell[1] - dc)
-            if at == start:
-                out.append(ins)
-            elif at != ins.cell:
-                out.append(Instruction.go_to(ins.cell))
-            at = ins.cell
-        elif ins.kind is InstructionKind.GO_TO and ins.cell is not None:
-            if ins.cell in avoid:
-                continue
-            out.append(ins)
-            at = ins.cell
-        else:
-            out.append(ins)
-            at = None
-    return out
-
-
-def choose_replan(
-    start: Cell,
-    fresh: list[Instruction],
-    old: list[Instruction],
-    grid: GridMap,
-    cleaned: Collection[Cell],
-    path_to: Callable[[Cell, Cell], list[Cell]],
-    *,
-    avoid: Collection[Cell] = (),
-) -> tuple[list[Instruction], str]:
-    """The route to drive after a recovery, and where it came from ("planner" or "repaired").
-
-    `fresh` is the planner's new plan from `start`; `old` the instructions left of the route
-    the recovery interrupted, repaired by `repair_route` (cleaned stretches cut short, `avoid`
-    cells routed around). The cheaper by `route_cost` wins; a tie keeps the fresh plan (ties
-    come after a flip, where the robot is set down on its route; measured both ways on
-    bench/recovery.py, keeping the old route on a tie was slower overall: custom_house
-    doorways 659 s against 650 s, all three 859 s against 838 s). An old route that cannot be
-    walked any more (a path finder found no way) leaves the fresh plan, which is complete on
-    its own.
-    """
-    try:
-        walk = instruction_cells(old, path_to)
-        if not walk:
-            return fresh, "planner"
-        to_clean = target_cells(grid, cleaned)
-        repaired = repair_route(
-            start, walk, to_clean, path_to, reachable=grid.reachable, avoid=avoid
-        )
-    except ValueError:
-        return fresh, "planner"
-    fresh_cells = instruction_cells([Instruction.go_to(start), *fresh], path_to)
-    if route_cost(repaired) < route_cost(fresh_cells):
-        return moves_to_instructions(start, moves_of(repaired)), "repaired"
-    return fresh, "planner"
-
-
-def instruction_cells(
-    instructions: list[Instruction], path_to: Callable[[Cell, Cell], list[Cell]]
-) -> list[Cell]:
-    """The cell path a coverage route's MOVE and GO_TO instructions drive, from the first
-    instruction's cell (GO_TOs expanded by `path_to`); other instructions are skipped."""
-    cells: list[Cell] = []
-    for ins in instructions:
-        if ins.cell is None or ins.kind not in (InstructionKind.MOVE, InstructionKind.GO_TO):
-            continue
-        if not cells:
-            cells.append(ins.cell)
-        elif ins.kind is InstructionKind.MOVE and _adjacent(cells[-1], ins.cell):
-            cells.append(ins.cell)
-        else:
-            cells.extend(path_to(cells[-1], ins.cell)[1:])
-    return cells
-
-
-def _adjacent(a: Cell, b: Cell) -> bool:
-    return abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1
-
-
-def plan_route_with(
-    grid: GridMap, planner: str | None = None
-) -> Callable[[Cell, frozenset[Cell]], list[Instruction]]:
-    """A plan_route function over `planning.coverage.plan_coverage` with a named planner."""
-    from app.pipeline.planning import coverage as planning
-
-    name = planner or planning.DEFAULT_PLANNER
-
-    def plan(start: Cell, cleaned: frozenset[Cell]) -> list[Instruction]:
-        plan = planning.plan_coverage(grid, start, cleaned=cleaned, planner=name)
-        return moves_to_instructions(start, plan.moves)
-
-    return plan
-
-
-def path_finder(grid: GridMap) -> Callable[[Cell, Cell], list[Cell]]:
-    """A path_to function over `app.pipeline.planning.coverage.shortest_path`."""
-    from app.pipeline.planning import coverage as planning
-
-    def path_to(a: Cell, b: Cell) -> list[Cell]:
-        return planning.shortest_path(grid, a, b)
-
-    return path_to

@@ -3,8 +3,8 @@
 `vacuum_coverage` is the dissertation's default tree (its Figure 4.4): plan the route, then
 process route / go to / check finished until every instruction is done, then return to the dock.
 `run_instructions` is the same loop without planning or docking: the generic way to execute a
-list of instructions handed over by a responder. The recovery trees of [4] are added to the
-registry the executor is given (`{**TREES, **RECOVERY_TREES}`), never by import-time magic.
+list of instructions handed over by a responder. The recovery trees are added to the registry
+the executor is given (`{**TREES, **RECOVERY_TREES}`), never by import-time magic.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import py_trees
 from py_trees.composites import Selector, Sequence
 from py_trees.decorators import SuccessIsRunning
 
+from app.maps import Cell
 from app.pipeline.behaviour.behaviours import CheckIfFinished, GoTo, PlanRoute, ProcessRoute
-from app.pipeline.behaviour.instructions import Cell
 
 VACUUM_COVERAGE = "vacuum_coverage"
 RUN_INSTRUCTIONS = "run_instructions"

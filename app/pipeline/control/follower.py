@@ -17,21 +17,16 @@ dead-end cell entirely.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
 
-from app.maps import GridMap
+from app.geometry import ROBOT_RADIUS_M, wrap_angle
+from app.pipeline.control.clearance import ClearanceMap, Point
+from app.pipeline.control.path_track import PathTrack
 from app.pipeline.robot_io import Pose2D, RobotIO
-
-Point = tuple[float, float]
-
-
-def wrap_angle(angle: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class GoalKind(StrEnum):
@@ -74,7 +69,7 @@ class FollowerConfig:
     """
 
     desired_speed: float = 0.30
-    """Cruise speed (m/s): the calibrated threshold crossing speed of DESIGN.md section 4."""
+    """Cruise speed (m/s): the calibrated threshold crossing speed of docs/simulation.md."""
     use_velocity_scaled_lookahead: bool = True
     lookahead: float = 0.35
     """Fixed lookahead (m) when the velocity-scaled lookahead is off."""
@@ -105,14 +100,14 @@ class FollowerConfig:
     """A turn-in-place goal is done within this heading error (rad)."""
     drive_stall_s: float = 1.0
     """A DRIVE goal that gains less than 5 mm in this long has stalled (a wall) and ends.
-    Measured on the cable sweeps (bench/recovery.py): 3.0 s spent up to 25 s of a 6-cell sweep
-    waiting at strokes that had already stopped (bookstore 186 -> 170 s with replanning);
-    5 mm in 1 s is 4 % of what a stroke at 0.12 m/s drives in that time."""
+    Measured on the cable sweeps (bench/recovery.py): with a 3 s window a sweep spent a large
+    part of its time waiting at strokes that had already stopped against the wall; 5 mm in 1 s
+    is 4 % of what a stroke at 0.12 m/s drives in that time."""
     heading_gain: float = 3.0
     """Proportional gain (1/s) for turn and heading-hold goals."""
     control_dt: float = 0.05
     """Nominal control period (s), used for the first command of a goal."""
-    body_radius: float = 0.175
+    body_radius: float = ROBOT_RADIUS_M
     clearance_slack: float = 0.03
     """The straight line to the lookahead point may pass this much closer (m) to a wall than the
     body radius: the pure-pursuit arc bulges outwards of that line, away from the corner."""
@@ -136,173 +131,6 @@ class Progress:
     """Metres (or radians for TURN, seconds for VELOCITY) left to the goal."""
 
 
-class _PathTrack:
-    """A polyline with arc lengths, cusps and the robot's monotone progress along it."""
-
-    def __init__(
-        self,
-        start: Point,
-        waypoints: Sequence[Point],
-        cusp_angle: float,
-        is_wall_corner: Callable[[Point, Point, Point], bool] | None = None,
-    ) -> None:
-        pts = [start, *waypoints]
-        self.points = np.asarray(pts, dtype=float)
-        seg = np.diff(self.points, axis=0)
-        self.seg_len = np.hypot(seg[:, 0], seg[:, 1])
-        self.cum = np.concatenate([[0.0], np.cumsum(self.seg_len)])
-        self.total = float(self.cum[-1])
-        # Arc length of each waypoint (waypoint i is points[i + 1]).
-        self.waypoint_s = self.cum[1:]
-        # Stop points: cusps (sharp reversals) and the path end, as arc lengths, in order.
-        stops: list[float] = []
-        corners: list[float] = []
-        for i in range(1, len(pts) - 1):
-            a, b = seg[i - 1], seg[i]
-            if self.seg_len[i - 1] < 1e-9 or self.seg_len[i] < 1e-9:
-                continue
-            turn = abs(wrap_angle(math.atan2(b[1], b[0]) - math.atan2(a[1], a[0])))
-            if turn > cusp_angle:
-                stops.append(float(self.cum[i]))
-            elif turn > 0.7 and is_wall_corner is not None:
-                if is_wall_corner(pts[i - 1], pts[i], pts[i + 1]):
-                    corners.append(float(self.cum[i]))
-        stops.append(self.total)
-        self.stops = stops
-        self.stop_index = 0
-        self.corners = corners
-        """Turns into a wall corner: the robot must pass close to these (cleaning the corner)."""
-        self.corner_index = 0
-        self.s = 0.0
-        self.seg_index = 0
-
-    @property
-    def next_stop(self) -> float:
-        return self.stops[self.stop_index]
-
-    @property
-    def next_corner(self) -> float:
-        return (
-            self.corners[self.corner_index] if self.corner_index < len(self.corners) else math.inf
-        )
-
-    def point_at(self, s: float) -> Point:
-        s = min(max(s, 0.0), self.total)
-        i = int(np.searchsorted(self.cum, s, side="right")) - 1
-        i = min(max(i, 0), len(self.seg_len) - 1)
-        if self.seg_len[i] < 1e-12:
-            return float(self.points[i, 0]), float(self.points[i, 1])
-        t = (s - self.cum[i]) / self.seg_len[i]
-        p = self.points[i] + t * (self.points[i + 1] - self.points[i])
-        return float(p[0]), float(p[1])
-
-    def project(self, x: float, y: float, window: float) -> None:
-        """Advance `s` to the closest point within `window` metres ahead, never past a stop."""
-        limit = min(self.s + window, self.next_stop, self.next_corner + 0.05)
-        best_s, best_d2 = self.s, math.inf
-        i = self.seg_index
-        n = len(self.seg_len)
-        while i < n and self.cum[i] <= limit:
-            length = self.seg_len[i]
-            p0 = self.points[i]
-            if length > 1e-12:
-                d = (self.points[i + 1] - p0) / length
-                t = (x - p0[0]) * d[0] + (y - p0[1]) * d[1]
-                t = min(max(t, 0.0), length)
-                s_here = self.cum[i] + t
-                if s_here > limit:
-                    t = limit - self.cum[i]
-                    s_here = limit
-                if s_here >= self.s:
-                    qx, qy = p0[0] + t * d[0], p0[1] + t * d[1]
-                    d2 = (x - qx) ** 2 + (y - qy) ** 2
-                    if d2 < best_d2:
-                        best_s, best_d2 = s_here, d2
-            i += 1
-        self.s = max(self.s, best_s)
-        self.seg_index = max(0, int(np.searchsorted(self.cum, self.s, side="right")) - 1)
-        self.seg_index = min(self.seg_index, n - 1) if n else 0
-
-
-class ClearanceMap:
-    """Distance (m) from each map pixel to the nearest obstacle pixel: the follower's costmap.
-
-    Nav2 keeps a path clear of walls with an inflated costmap; here cells are exactly one body
-    wide, so a lookahead point is pulled back whenever the straight line to it would bring the
-    body into a wall corner. In the open the follower still cuts corners as Nav2 does.
-    """
-
-    def __init__(self, grid: GridMap) -> None:
-        from scipy.ndimage import distance_transform_edt
-
-        self.resolution = grid.resolution
-        self.origin = grid.origin
-        self.height_px = grid.image_height_px
-        free = np.asarray(grid.pixel_free, dtype=bool)
-        # Distance between pixel centres minus half a pixel: distance to the obstacle's edge.
-        dist = distance_transform_edt(free) * grid.resolution - grid.resolution / 2
-        self.distance = np.where(free, dist, 0.0)
-        self._shifted: dict[tuple[float, float], Point] = {}
-
-    def at(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-        px = np.floor((xs - self.origin[0]) / self.resolution).astype(int)
-        py = np.floor(self.height_px - (ys - self.origin[1]) / self.resolution).astype(int)
-        h, w = self.distance.shape
-        inside = (px >= 0) & (px < w) & (py >= 0) & (py < h)
-        out = np.zeros(px.shape)
-        out[inside] = self.distance[py[inside], px[inside]]
-        return out
-
-    def keep_clear(self, point: Point, target: float, max_shift: float) -> Point:
-        """`point` moved by at most `max_shift` (m) to gain clearance up to `target` (m).
-
-        Nav2's planners keep paths off walls through the inflated costmap; a cell-centre path
-        beside a wall has zero margin here (the body is one cell wide), and a rim scraping a
-        wall is turned into it by friction. Shifting the waypoint a few centimetres into the
-        free side fixes that where there is room and changes nothing in a tight corridor.
-        """
-        key = (round(point[0], 4), round(point[1], 4))
-        cached = self._shifted.get(key)
-        if cached is not None:
-            return cached
-        offsets = np.linspace(-max_shift, max_shift, 9)
-        ox, oy = np.meshgrid(offsets, offsets)
-        xs, ys = point[0] + ox.ravel(), point[1] + oy.ravel()
-        clearance = np.minimum(self.at(xs, ys), target)
-        # Prefer more clearance, then the smaller shift.
-        score = clearance - 0.05 * np.hypot(ox.ravel(), oy.ravel())
-        best = int(np.argmax(score))
-        out = (float(xs[best]), float(ys[best]))
-        self._shifted[key] = out
-        return out
-
-    def is_wall_corner(self, before: Point, at: Point, after: Point) -> bool:
-        """Whether the turn at `at` has a wall on its outside (a room corner to clean into)."""
-        ax, ay = at[0] - before[0], at[1] - before[1]
-        bx, by = after[0] - at[0], after[1] - at[1]
-        la, lb = math.hypot(ax, ay), math.hypot(bx, by)
-        if la < 1e-9 or lb < 1e-9:
-            return False
-        ox, oy = ax / la - bx / lb, ay / la - by / lb
-        lo = math.hypot(ox, oy)
-        if lo < 1e-9:
-            return False
-        probe = 0.3
-        px, py = at[0] + probe * ox / lo, at[1] + probe * oy / lo
-        # Outside the turn there is no room for the body (walls, or a gap too narrow for it).
-        return float(self.at(np.array([px]), np.array([py]))[0]) < 0.1
-
-    def line_clear(self, a: Point, b: Point, clearance: float, skip: float) -> bool:
-        """Whether every point of segment a-b farther than `skip` from a has `clearance`."""
-        length = math.hypot(b[0] - a[0], b[1] - a[1])
-        if length <= skip:
-            return True
-        t = np.arange(skip, length + 1e-9, self.resolution / 2) / length
-        xs = a[0] + t * (b[0] - a[0])
-        ys = a[1] + t * (b[1] - a[1])
-        return bool((self.at(xs, ys) >= clearance).all())
-
-
 class MotionController:
     """The robot's controller: one goal at a time, ticked by the executor.
 
@@ -324,7 +152,7 @@ class MotionController:
         self.kind = GoalKind.NONE
         self.status = GoalStatus.IDLE
         self.goal_id = 0
-        self._track: _PathTrack | None = None
+        self._track: PathTrack | None = None
         self._cmd = (0.0, 0.0)
         self._last_time: float | None = None
         self._rotating = False
@@ -363,7 +191,7 @@ class MotionController:
                 self.clearance.keep_clear(p, target, cfg.max_waypoint_shift) for p in waypoints
             ]
         corner_test = self.clearance.is_wall_corner if self.clearance is not None else None
-        self._track = _PathTrack(
+        self._track = PathTrack(
             (pose.x, pose.y), waypoints, self.config.cusp_angle, is_wall_corner=corner_test
         )
         self._waypoint_count = len(waypoints)

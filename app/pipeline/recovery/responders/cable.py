@@ -11,7 +11,7 @@ B. Push direction: on that side's axis, for each way the cable could be pushed, 
 C. A* (MOVE steps around the cable, keeping a cell away from it where the floor allows) to the
    end of that line nearer the robot.
 D. Sweep-push: passes along the line, back and forth. Each pass moves the push line `push_m`
-   further (the measured 0.1 m per pass of DESIGN.md section 4): at every station the robot
+   further (the measured 0.1 m per pass of docs/simulation.md): at every station the robot
    drives forward to the pass's line (at 0.10 m/s, slow enough that the brush does not draw the
    cable in), backs off `retreat_m` and steps `step_m` along the cable. The passes end once the
    line is where the cable lies in the target: its front `cleaned_margin_m` inside the first
@@ -35,6 +35,7 @@ from collections.abc import Collection, Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from app.geometry import ROBOT_RADIUS_M
 from app.maps import Cell, GridMap
 from app.pipeline.behaviour.instructions import Instruction, Move
 from app.pipeline.recovery.responders.base import (
@@ -57,7 +58,8 @@ _FACES = (Move.UP, Move.RIGHT, Move.DOWN, Move.LEFT)
 
 @dataclass(frozen=True)
 class SweepPushParams:
-    """The sweep-push motion (defaults: the sweep measured to move a 20 mm cable, DESIGN.md 4)."""
+    """The sweep-push motion (defaults: the sweep measured to move a 20 mm cable; see
+    docs/simulation.md)."""
 
     push_m: float = 0.10
     """How much further each pass pushes the cable."""
@@ -69,7 +71,7 @@ class SweepPushParams:
     """Stroke speed (0.05-0.15 m/s pushes; the brush jams on a cable at 0.2 m/s and above)."""
     travel_speed: float = 0.15
     """Speed of retreats and steps along the cable."""
-    robot_radius_m: float = 0.175
+    robot_radius_m: float = ROBOT_RADIUS_M
     wall_margin_m: float = 0.03
     """The rim stops this far short of a wall (the cable lies against it)."""
     cleaned_margin_m: float = 0.05
