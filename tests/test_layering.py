@@ -43,7 +43,7 @@ for package in ("app.pipeline", "app.anomalies"):
     path = sys.modules[package].__path__
     names += sorted(m.name for m in pkgutil.walk_packages(path, package + "."))
     if loaded() - before:
-        pulled_in[f"(a subpackage of {package}, while walking)"] = sorted(loaded() - before)
+        pulled_in[f"(a subpackage of {{package}}, while walking)"] = sorted(loaded() - before)
 for name in names:
     before = loaded()
     importlib.import_module(name)
