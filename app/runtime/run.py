@@ -24,7 +24,7 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any
 
-from app.anomalies import ANOMALY_KINDS, AnomalyEntry, KindContext, PlacementError
+from app.anomalies import ANOMALY_KINDS, AnomalyEntry, KindContext, Placement
 from app.config import Settings
 from app.maps import Cell, GridMap, find_doorways, load_map
 from app.pipeline.behaviour.executor import CONTROL_HZ, ExecutorMode
@@ -32,18 +32,18 @@ from app.pipeline.behaviour.recovery_trees import MOVE_CABLE
 from app.pipeline.control.follower import FollowerConfig
 from app.pipeline.control.footprint import cell_centre_reached
 from app.pipeline.detection.base import Cause, Observation
-from app.pipeline.events import AnomalyChanged, Event, EventBus, RunFinished, StateChanged
+from app.pipeline.events import Event, EventBus, RunFinished, StateChanged
 from app.pipeline.recovery.controller import ResponderState
 from app.pipeline.recovery.fmea import FmeaTable
 from app.pipeline.recovery.records import Intervention, InterventionError
 from app.runtime.build import build_pipeline, load_run_fmea
 from app.runtime.owner import CommandHandler, CommandQueue, OwnerThread, RateMeter
 from app.runtime.referee import FailureReason, Referee, Verdict
-from app.runtime.schedule import AnomalySchedule, ScheduledAnomaly
+from app.runtime.schedule import AnomalySchedule, LiveAnomalies
 from app.runtime.snapshots import SnapshotBuilder
 from app.runtime.state import RunResult, RunSnapshot, RunState
 from app.runtime.truth import GroundTruth
-from app.scenario import Scenario, ScenarioError, check_against_map
+from app.scenario import Scenario, check_against_map
 from app.sim.simulator import TIMESTEP, Simulator
 
 STEPS_PER_TICK = round(1.0 / CONTROL_HZ / TIMESTEP)
@@ -114,6 +114,9 @@ class Run:
             self.kinds,
             self.schedule,
             oracles=self.detector_bank if scenario.detection == "oracle" else None,
+        )
+        self.anomalies = LiveAnomalies(
+            self.sim, self.kinds, self.schedule, self.truth, publish=self._publish_event
         )
         max_sim = scenario.max_sim_s or default_max_sim_s(self.grid, self.follower.desired_speed)
         self.referee = Referee(self.grid, max_sim_s=max_sim, anomaly_cells=self.truth.referee_cells)
@@ -231,7 +234,7 @@ class Run:
         self._drain_commands()
         if self.state is RunState.IDLE:
             self._begin()
-        self._add_due_anomalies()
+        self.anomalies.add_due()
         if self.state is RunState.PAUSED:
             self.sim.stop()
             self._wall_elapsed += time.perf_counter() - t_wall
@@ -308,10 +311,8 @@ class Run:
 
     def inject_detection(self, cause: str, cells: Any = None) -> dict[str, Any]:
         """Command: the fake-detection publisher. The detection enters the detector bank's
-        output on the next pipeline tick, exactly where a detector's would.
-
-        Raises ValueError for an unknown cause.
-        """
+        output on the next pipeline tick, exactly where a detector's would (ValueError for an
+        unknown cause)."""
         bank = self.detector_bank
         if bank is None:
             raise KeyError("this run has no recovery pipeline (scenario pipeline is off)")
@@ -352,9 +353,7 @@ class Run:
         and can carry away (a cable) goes with them, so the run does not meet it again."""
         self.sim.right_robot()
         self.referee.reset_progress()
-        for item in self.schedule.active():
-            if ANOMALY_KINDS[item.entry.type].ends_when_righted:
-                self.schedule.end(item)  # right_robot ended it
+        self.anomalies.end_righted()  # right_robot ended them
         ctl = self.recovery
         record = None
         if ctl is not None:
@@ -370,70 +369,22 @@ class Run:
             ):
                 self.remove_anomaly(int(sim_id))
 
-    # -- anomalies ---------------------------------------------------------------------------
-
-    def _add_due_anomalies(self) -> None:
-        now = self.sim.sim_time
-        for item in self.schedule.due(now):
-            try:
-                self._add_to_sim(item)
-            except ValueError as exc:
-                if item.entry.at_s is None or now == 0.0:
-                    raise ScenarioError(f"scenario: anomalies[{item.index}]: {exc}") from None
-                # A timed anomaly that cannot be placed now (the robot stands on it) waits.
-                continue
-
-    def _add_to_sim(self, item: ScheduledAnomaly) -> int:
-        kind = ANOMALY_KINDS[item.entry.type]
-        sim_id = self.sim.add_anomaly(kind.sim_spec(item.entry))
-        cells = kind.covered_cells(self.kinds, item.entry)
-        self.schedule.activate(item, sim_id, self.sim.sim_time, cells)
-        self.truth.tell_oracles()
-        self._publish_event(
-            AnomalyChanged, anomaly=kind.name, action="added", cells=tuple(item.entry.cells)
-        )
-        return sim_id
+    # -- anomalies (commands; the work is LiveAnomalies') ------------------------------------
 
     def add_anomaly(self, entry: AnomalyEntry, auto_placed: bool = False, reason: str = "") -> int:
         """Command: put an anomaly in the world now; returns its sim id. Raises ValueError (the
         world unchanged) when the simulator refuses it."""
-        if entry.type not in ANOMALY_KINDS:
-            raise ValueError(f"unknown anomaly type {entry.type!r}")
-        item = self.schedule.append(entry)
-        item.auto_placed, item.reason = auto_placed, reason
-        try:
-            return self._add_to_sim(item)
-        except ValueError:
-            self.schedule.items.remove(item)
-            raise
+        return self.anomalies.add(entry, auto_placed, reason)
 
-    def place_on_route(self, kind_name: str) -> tuple[int, Any]:
+    def place_on_route(self, kind_name: str) -> tuple[int, Placement]:
         """Command: choose where on the remaining route the robot will meet an anomaly of the
         kind, and add it, in one owner-thread step (so the route it was chosen on is the route
         the robot is following). Returns (sim id, the kind's Placement)."""
-        kind = ANOMALY_KINDS[kind_name]
-        where = kind.place_on_route(self.kinds, self._snapshots.route_ahead(limit=None))
-        try:
-            sim_id = self.add_anomaly(where.entry, auto_placed=True, reason=where.reason)
-        except ValueError as exc:
-            field = kind.cells_key or "type"
-            raise PlacementError(f"{field}: {exc}", field=field) from None
-        return sim_id, where
+        return self.anomalies.place_on_route(kind_name, self._snapshots.route_ahead(limit=None))
 
     def remove_anomaly(self, sim_id: int) -> None:
         """Command: take an anomaly out of the world."""
-        self.sim.remove_anomaly(sim_id)
-        item = self.schedule.by_sim_id(sim_id)
-        if item is not None:
-            self.schedule.end(item)
-        self.truth.tell_oracles()
-        if item is not None:
-            self._publish_event(
-                AnomalyChanged,
-                anomaly=item.entry.type,
-                action="removed",
-                cells=tuple(item.entry.cells),
-            )
+        self.anomalies.remove(sim_id)
 
     # -- state -----------------------------------------------------------------------------
 

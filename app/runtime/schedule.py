@@ -1,12 +1,23 @@
-"""The anomaly schedule: a run's anomalies, from the scenario and added live, and their states."""
+"""The anomaly schedule: a run's anomalies, from the scenario and added live, and their states.
+
+`AnomalySchedule` is the bookkeeping; `LiveAnomalies` does the owner thread's work on it: it adds
+what is due to the simulator, adds and removes anomalies on command, and tells the oracles and
+the event bus each time.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import Any
 
-from app.anomalies import AnomalyEntry
+from app.anomalies import ANOMALY_KINDS, AnomalyEntry, KindContext, Placement, PlacementError
 from app.maps import Cell
+from app.pipeline.events import AnomalyChanged
+from app.runtime.truth import GroundTruth
+from app.scenario import ScenarioError
+from app.sim.simulator import Simulator
 
 
 class ScheduleState(StrEnum):
@@ -71,3 +82,84 @@ class AnomalySchedule:
 
     def end(self, item: ScheduledAnomaly) -> None:
         item.state = ScheduleState.ENDED
+
+
+class LiveAnomalies:
+    """Adds and removes a run's anomalies in the simulator (owner thread only)."""
+
+    def __init__(
+        self,
+        sim: Simulator,
+        ctx: KindContext,
+        schedule: AnomalySchedule,
+        truth: GroundTruth,
+        *,
+        publish: Callable[..., None],
+    ) -> None:
+        self._sim, self._ctx, self._schedule, self._truth = sim, ctx, schedule, truth
+        self._publish = publish
+
+    def add_due(self) -> None:
+        """Add every scheduled anomaly whose time has come. One that cannot be placed yet (the
+        robot stands on it) waits; one that can never be placed is a scenario error."""
+        now = self._sim.sim_time
+        for item in self._schedule.due(now):
+            try:
+                self._add_to_sim(item)
+            except ValueError as exc:
+                if item.entry.at_s is None or now == 0.0:
+                    raise ScenarioError(f"scenario: anomalies[{item.index}]: {exc}") from None
+                continue
+
+    def add(self, entry: AnomalyEntry, auto_placed: bool = False, reason: str = "") -> int:
+        """Put an anomaly in the world now; returns its sim id. Raises ValueError (the world
+        unchanged) when the simulator refuses it."""
+        if entry.type not in ANOMALY_KINDS:
+            raise ValueError(f"unknown anomaly type {entry.type!r}")
+        item = self._schedule.append(entry)
+        item.auto_placed, item.reason = auto_placed, reason
+        try:
+            return self._add_to_sim(item)
+        except ValueError:
+            self._schedule.items.remove(item)
+            raise
+
+    def place_on_route(self, kind_name: str, route: Sequence[Cell]) -> tuple[int, Placement]:
+        """Add an anomaly of the kind where `route` (the robot's cell first) meets it soon."""
+        kind = ANOMALY_KINDS[kind_name]
+        where = kind.place_on_route(self._ctx, route)
+        try:
+            sim_id = self.add(where.entry, auto_placed=True, reason=where.reason)
+        except ValueError as exc:
+            field = kind.cells_key or "type"
+            raise PlacementError(f"{field}: {exc}", field=field) from None
+        return sim_id, where
+
+    def remove(self, sim_id: int) -> None:
+        """Take an anomaly out of the world."""
+        self._sim.remove_anomaly(sim_id)
+        item = self._schedule.by_sim_id(sim_id)
+        if item is not None:
+            self._schedule.end(item)
+        self._truth.tell_oracles()
+        if item is not None:
+            self._changed(item, "removed")
+
+    def end_righted(self) -> None:
+        """Mark ended what setting the robot upright ended (a flip)."""
+        for item in self._schedule.active():
+            if ANOMALY_KINDS[item.entry.type].ends_when_righted:
+                self._schedule.end(item)
+
+    def _add_to_sim(self, item: ScheduledAnomaly) -> int:
+        kind = ANOMALY_KINDS[item.entry.type]
+        sim_id = self._sim.add_anomaly(kind.sim_spec(item.entry))
+        cells = kind.covered_cells(self._ctx, item.entry)
+        self._schedule.activate(item, sim_id, self._sim.sim_time, cells)
+        self._truth.tell_oracles()
+        self._changed(item, "added")
+        return sim_id
+
+    def _changed(self, item: ScheduledAnomaly, action: str) -> None:
+        fields: dict[str, Any] = {"anomaly": item.entry.type, "action": action}
+        self._publish(AnomalyChanged, cells=tuple(item.entry.cells), **fields)

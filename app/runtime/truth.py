@@ -8,6 +8,8 @@ else in the pipeline reads the simulator's anomaly list.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from app.anomalies import ANOMALY_KINDS, KindContext
@@ -15,8 +17,10 @@ from app.pipeline.detection.bank import DetectorBank
 from app.pipeline.detection.base import Cause
 from app.pipeline.detection.oracle import InjectedAnomaly
 from app.runtime.referee import AnomalyCells, FailureReason
-from app.runtime.schedule import AnomalySchedule
 from app.sim.simulator import Simulator
+
+if TYPE_CHECKING:
+    from app.runtime.schedule import AnomalySchedule
 
 CABLE_MOVED_M = 0.01
 """A deformable anomaly whose vertices moved this far since the oracles were last told is
