@@ -56,6 +56,7 @@ from scipy.sparse.csgraph import (
 )
 
 from app.maps import GridMap
+from app.pipeline.planning.matching.union_find import UnionFind
 
 Cell = tuple[int, int]
 
@@ -337,16 +338,6 @@ def _matched_edges(dirs: list[int], width: int) -> list[tuple[int, int]]:
 # ---------------------------------------------------------------------------------------------
 
 
-def _find_root(parent: list[int] | dict[int, int], x: int) -> int:
-    """Union-find root of x in `parent` (a list or dict), compressing the path on the way."""
-    root = x
-    while parent[root] != root:
-        root = parent[root]
-    while parent[x] != root:
-        parent[x], x = root, parent[x]
-    return root
-
-
 class _Components:
     """Union-find over matching components, tracking which are cycles."""
 
@@ -358,22 +349,24 @@ class _Components:
             adj = csr_matrix((np.ones(len(a), dtype=np.int8), (a[:, 0], a[:, 1])), shape=(n, n))
         else:
             adj = csr_matrix((n, n), dtype=np.int8)
-        _, labels = connected_components(adj, directed=False)
+        n_comps, labels = connected_components(adj, directed=False)
         deg = np.array([_POPCOUNT[m] for m in dirs])
-        not_two = np.bincount(labels[required], weights=(deg[required] != 2), minlength=n)
+        not_two = np.bincount(labels[required], weights=(deg[required] != 2), minlength=n_comps)
         self.label = labels.tolist()
-        self.parent = list(range(n))
+        self.sets = UnionFind(n_comps)
         self.cycle = (not_two == 0).tolist()
+        """Whether a component is a cycle, kept at its union-find root."""
 
     def find(self, x: int) -> int:
-        return _find_root(self.parent, x)
+        return self.sets.find(x)
 
     def of_cell(self, cell: int) -> int:
-        return self.find(self.label[cell])
+        return self.sets.find(self.label[cell])
 
     def union(self, a: int, b: int, cycle: bool) -> None:
-        self.parent[a] = b
-        self.cycle[b] = cycle
+        """Merge components a and b (b's root stays the root) into a cycle or a path."""
+        self.sets.union(a, b)
+        self.cycle[self.sets.find(b)] = cycle
 
 
 def _square_delta(dirs: list[int], i: int, width: int, horizontal: bool) -> int:
@@ -521,10 +514,7 @@ def _merge_multigraph(
     adj = csr_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, labels_np = connected_components(adj, directed=False)
     labels = labels_np.tolist()
-    parent = list(range(n))
-
-    def find(x: int) -> int:
-        return _find_root(parent, x)
+    comps = UnionFind(n)
 
     def bits(i: int) -> int:
         return (
@@ -551,7 +541,7 @@ def _merge_multigraph(
 
     def split(i: int, kind: int) -> tuple[int, int]:
         other = i + width if kind == 1 else i + 1
-        return find(labels[i]), find(labels[other])
+        return comps.find(labels[i]), comps.find(labels[other])
 
     heap: list[tuple[int, int, int]] = []
 
@@ -586,7 +576,7 @@ def _merge_multigraph(
             heapq.heappush(heap, (now, i, kind))
             continue
         _swap_counts(right, down, i, width, kind, +1)
-        parent[a] = b
+        comps.union(a, b)
         for j in (i - 1, i + 1) if kind == 1 else (i - width, i + width):
             push(j)
     return _count_edges(right, down, width)
@@ -869,23 +859,15 @@ def _connecting_tree(
     if np.unique(labels[members]).size <= 1:
         return []
     u, v, _, pred, nearest = _voronoi_links(graph, reach, width, members.tolist(), labels)
-    parent = {int(x): int(x) for x in np.unique(labels[members])}
-
-    def find(x: int) -> int:
-        return _find_root(parent, x)
-
+    groups = UnionFind(np.unique(labels[members]).tolist())
     out: list[tuple[int, int]] = []
-    groups = len(parent)
     for a, b in zip(u.tolist(), v.tolist(), strict=True):
-        ra, rb = find(int(labels[nearest[a]])), find(int(labels[nearest[b]]))
-        if ra == rb:
+        if not groups.union(int(labels[nearest[a]]), int(labels[nearest[b]])):
             continue
-        parent[ra] = rb
         path = _path_to_source(pred, a)[::-1] + _path_to_source(pred, b)
         for e in zip(path, path[1:], strict=False):
             out.extend((e, e))
-        groups -= 1
-        if groups == 1:
+        if groups.count == 1:
             break
     return out
 
@@ -1042,12 +1024,7 @@ def _lower_turns(
         than `_TURN_SEARCH` cells answers no: such a swap is rarely worth the time.
         """
         label = {c: c for c in cells}
-        parent = {c: c for c in cells}
-
-        def find(x: int) -> int:
-            return _find_root(parent, x)
-
-        groups = len(parent)
+        groups = UnionFind(cells)
         frontier = list(cells)
         while len(label) < _TURN_SEARCH:
             nxt = []
@@ -1066,14 +1043,10 @@ def _lower_turns(
                         label[u] = lv
                         nxt.append(u)
                         continue
-                    ra, rb = find(lu), find(lv)
-                    if ra != rb:
-                        parent[ra] = rb
-                        groups -= 1
-                        if groups == 1:
-                            return True
-            live = {find(label[v]) for v in nxt}
-            if len(live) < groups:
+                    if groups.union(lu, lv) and groups.count == 1:
+                        return True
+            live = {groups.find(label[v]) for v in nxt}
+            if len(live) < groups.count:
                 return False  # a group has no cell left to grow from
             frontier = nxt
         return False
@@ -1217,17 +1190,13 @@ def _join_walks(
     (a, e) + (b, c); either joins the walks. `walk_of` keeps the original walk labels, merged
     in a union-find.
     """
-    parent = list(range(n_walks))
-
-    def find(w: int) -> int:
-        return _find_root(parent, w)
-
+    walks = UnionFind(n_walks)
     heap: list[tuple[int, int, int, int, int, int]] = []
 
     def push(passes: list[tuple[int, int]]) -> None:
         for i, (a, b) in enumerate(passes):
             for c, e in passes[i + 1 :]:
-                if find(walk_of[a]) == find(walk_of[c]):
+                if walks.same(walk_of[a], walk_of[c]):
                     continue
                 old = _pass_cost(off[a], off[b]) + _pass_cost(off[c], off[e])
                 cross = _pass_cost(off[a], off[c]) + _pass_cost(off[b], off[e])
@@ -1249,11 +1218,9 @@ def _join_walks(
         _, a, b, c, e, _ = heapq.heappop(heap)
         if mate[a] != b or mate[c] != e:
             continue  # a pass changed since this was pushed
-        wa, wc = find(walk_of[a]), find(walk_of[c])
-        if wa == wc:
+        if not walks.union(walk_of[a], walk_of[c]):
             continue
         mate[a], mate[c], mate[b], mate[e] = c, a, e, b
-        parent[wa] = wc
         joins -= 1
         if len(where[a]) > 4:
             push(passes_at(where[a]))
