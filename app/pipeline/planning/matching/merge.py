@@ -1,10 +1,10 @@
 """Free merges of the 2-matching's components: unit-square swaps, then path splices.
 
 The components of a 2-matching are paths and even cycles. Where a unit square holds one matched
-edge of each of two components on opposite sides, dropping both and adding the other two sides
-joins them without a move more; where a path's two ends touch two consecutive cells of a cycle,
-dropping that cycle edge and adding the two end edges closes the path into the cycle. Every
-merge here keeps every degree at most two (swaps keep all degrees).
+edge of each of two components on opposite sides, one of them a cycle, dropping both and adding
+the other two sides joins them without a move more; where a path's two ends touch two
+consecutive cells of a cycle, dropping that cycle edge and adding the two end edges closes the
+path into the cycle. Every merge keeps every degree at most two (swaps keep all degrees).
 """
 
 from __future__ import annotations

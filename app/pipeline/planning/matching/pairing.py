@@ -1,10 +1,10 @@
 """Pairing the odd cells: every degree even, so that an Euler trail exists.
 
-After the merges the odd cells are the path ends of the 2-matching (and the start and the dock
-when they differ, which the trail's two ends make odd). They are paired cheapest first, a greedy
-T-join: a path end may first slide along alternating edges (add an unmatched edge, drop the next
-matched one: the end moves, no move is added), then the pair is joined by a plain shortest path
-whose edges are added to the multigraph.
+After the merges the odd cells are the path ends of the 2-matching; when the start and the dock
+differ, both swap parity too (a trail's two ends have odd degree). They are paired cheapest
+first, a greedy T-join: a path end may first slide along alternating edges (add an unmatched
+edge, drop the next matched one: the end moves, no move is added), then the pair is joined by a
+plain shortest path whose edges are added to the multigraph.
 """
 
 from __future__ import annotations
