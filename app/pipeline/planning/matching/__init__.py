@@ -17,8 +17,10 @@ The stages, each cheap, one module each:
    Hopcroft-Karp). Start from every edge along those runs, link run ends that sit side by side,
    then augment towards a maximum 2-matching with one max-flow over the residual graph,
    restricted to cells near a deficient cell: an unrestricted augmenting path zigzags across
-   the runs it passes (measured: many more turns for a handful of moves). The components are
-   even cycles and paths.
+   the runs it passes (measured: many more turns for a handful of moves). The restriction means
+   the result is maximal (no free edge joins two cells short of an edge), not always maximum:
+   on random grids it falls short of the maximum now and then. The components are even cycles
+   and paths.
 2. `merge`: merge components for free where a unit square holds one matched edge of each of
    two components on opposite sides (drop both, add the other two sides), cheapest change in
    turns first; splice a path into a cycle where its two ends touch two consecutive cells of
@@ -36,8 +38,8 @@ The stages, each cheap, one module each:
    cheapest pass pairings turn less and the multigraph stays connected.
 6. `euler`: walk the multigraph as an Euler trail with few turns (a transition system: each
    cell's cheapest pairing of edge ends, then the closed walks joined by re-pairing at shared
-   cells, cheapest first; measured to reach the sum of the cells' cheapest pairings), then drop
-   short closed sub-walks that clean nothing new.
+   cells, cheapest first; it often reaches the sum of the cells' cheapest pairings, not always),
+   then drop short closed sub-walks that clean nothing new.
 
 All shortest paths are scipy C Dijkstra runs over the reachable cells; cells already cleaned are
 walked over but never required. `grid_graph` holds the cell and edge helpers the stages share,
