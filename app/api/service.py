@@ -13,7 +13,6 @@ from __future__ import annotations
 import itertools
 import json
 import logging
-import math
 import threading
 import time
 from collections.abc import Callable
@@ -24,6 +23,7 @@ from typing import Any
 
 from app.anomalies import ANOMALY_KINDS, PlacementError, PlacementRequest
 from app.anomalies.base import check_request_cell
+from app.api import convert
 from app.api import schemas as s
 from app.api.errors import InvalidInput, NotFound, WrongState
 from app.config import Settings, Speed
@@ -32,13 +32,10 @@ from app.pipeline.events import Event, EventBus
 from app.pipeline.recovery.fmea import FmeaError, FmeaTable
 from app.runtime import Run, RunSnapshot, RunState
 from app.runtime.build import load_run_fmea
-from app.runtime.state import InterventionState, RecoveryState
 from app.scenario import Scenario, ScenarioError
 from app.view import SceneFrame, frame_from_snapshot
 
 log = logging.getLogger(__name__)
-
-STOPPED_DETAIL = "stopped by command"
 
 
 @dataclass
@@ -108,7 +105,7 @@ class RunService:
 
     def maps(self) -> list[s.MapInfo]:
         sources = list(dict.fromkeys([*bundled_map_names(), self.default_map]))
-        return [_map_info(*self._grid(n), source=n) for n in sources]
+        return [convert.map_info(*self._grid(n), source=n) for n in sources]
 
     def fmea_table(self) -> FmeaTable | None:
         """The FMEA table of `settings.fmea_path`, loaded once: the one source for the API and
@@ -263,7 +260,9 @@ class RunService:
                 field="type",
             )
         wanted = PlacementRequest(
-            cell=_cell(request.cell), start=_cell(request.start), end=_cell(request.end)
+            cell=convert.cell(request.cell),
+            start=convert.cell(request.start),
+            end=convert.cell(request.end),
         )
         try:
             kind.check_request(wanted)
@@ -316,7 +315,7 @@ class RunService:
 
     def interventions(self) -> list[s.InterventionInfo]:
         record = self._require()
-        return [_intervention(i) for i in record.run.snapshot.interventions]
+        return [convert.intervention(i) for i in record.run.snapshot.interventions]
 
     def acknowledge(self, intervention_id: str) -> s.InterventionInfo:
         record = self._require()
@@ -333,7 +332,7 @@ class RunService:
             raise WrongState(f"run {record.id} has ended; nothing to acknowledge")
         self._command(record, "ack", match.id)
         acked = next(i for i in record.run.snapshot.interventions if i.id == match.id)
-        return _intervention(acked)
+        return convert.intervention(acked)
 
     def tree(self) -> s.TreeInfo:
         snap = self._require().run.snapshot
@@ -365,7 +364,7 @@ class RunService:
             "run_id": record.id if record is not None else None,
             "sim_time": data.pop("sim_time"),
             "wall_time": data.pop("wall_time"),
-            "data": _plain(data),
+            "data": convert.plain(data),
         }
 
     def snapshot_message(self) -> dict[str, Any] | None:
@@ -412,7 +411,7 @@ class RunService:
             map=record.scenario.map,
             map_name=grid.name,
             state=self._state(record),
-            detail=_detail(snap, record.stopped),
+            detail=convert.detail(snap, record.stopped),
             sim_time=snap.sim_time,
             wall_time=snap.wall_time,
             coverage=snap.coverage,
@@ -432,8 +431,8 @@ class RunService:
                 )  # fmt: skip
                 for a in snap.anomalies
             ],
-            pending_interventions=[_intervention(i) for i in snap.pending_interventions],
-            recoveries=[_recovery(r) for r in snap.recoveries],
+            pending_interventions=[convert.intervention(i) for i in snap.pending_interventions],
+            recoveries=[convert.recovery(r) for r in snap.recoveries],
             cleaned=sorted(snap.cleaned),
             route_ahead=list(snap.route_ahead),
         )
@@ -453,7 +452,7 @@ class RunService:
             planner=record.scenario.planner or "default",
             speed=record.speed,
             state=self._state(record),
-            detail=_detail(snap, record.stopped),
+            detail=convert.detail(snap, record.stopped),
             started_at=record.started_at,
             ended_at=ended,
             sim_time=snap.sim_time,
@@ -461,72 +460,3 @@ class RunService:
             recoveries=len(snap.recoveries),
             interventions=len(snap.interventions),
         )
-
-
-# ---------------------------------------------------------------------------------------------
-# Conversions (pure)
-# ---------------------------------------------------------------------------------------------
-
-
-def _cell(value: Any) -> tuple[int, int] | None:
-    return None if value is None else (int(value[0]), int(value[1]))
-
-
-def _map_info(grid: GridMap, doorways: list[Doorway], *, source: str) -> s.MapInfo:
-    return s.MapInfo(
-        name=grid.name,
-        source=source,
-        rows=grid.rows,
-        cols=grid.cols,
-        reachable_cells=grid.reachable_count,
-        unreachable_cells=grid.unreachable_count,
-        cell_size=round(grid.cell_size, 6),
-        dock=grid.dock,
-        doorway_cells=sorted({c for d in doorways for c in d.cells}),
-        doorways=[s.DoorwayInfo(cells=list(d.cells), passage=d.passage) for d in doorways],  # type: ignore[arg-type]
-        grid=grid.to_text(),
-    )
-
-
-def _intervention(item: InterventionState) -> s.InterventionInfo:
-    return s.InterventionInfo(
-        id=item.id,
-        cause=item.cause,
-        message=item.message,
-        since=item.raised_at,
-        since_wall=item.raised_wall,
-        acknowledged=item.acknowledged,
-        acknowledged_at=item.acked_at,
-    )
-
-
-def _recovery(item: RecoveryState) -> s.RecoveryInfo:
-    return s.RecoveryInfo(
-        id=item.id,
-        cause=item.cause,
-        solution=item.solution,
-        started_at=item.started_at,
-        ended_at=item.finished_at,
-        outcome=None if item.outcome == "running" else item.outcome,
-    )
-
-
-def _detail(snap: RunSnapshot, stopped: bool) -> str | None:
-    if stopped:
-        return STOPPED_DETAIL
-    if snap.pending_interventions:
-        return "awaiting_intervention"
-    return snap.detail or None
-
-
-def _plain(value: Any) -> Any:
-    """JSON-safe copy of event data (enums to their values, non-finite floats to None)."""
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, str | int | float | bool) or value is None:
-        return value
-    return str(getattr(value, "value", value))
