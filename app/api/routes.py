@@ -57,6 +57,51 @@ def fmea(service: ServiceDep) -> list[s.FmeaRow]:
     return service.fmea()
 
 
+# A stand-in for the anomaly registry's own endpoint, so the dashboard can build its tools
+# from this list now; the registry replaces it with the list it derives from the kinds.
+_ANOMALY_KINDS = [
+    {
+        "name": "doorway",
+        "label": "Threshold",
+        "placement": "cell",
+        "cells_from": "doorway_cells",
+        "max_cells": 1,
+        "auto_place": True,
+        "cause": "doorway_boundary",
+        "colour": "#ea580c",
+        "description": "A raised door threshold across a doorway",
+    },
+    {
+        "name": "cable",
+        "label": "Cable",
+        "placement": "straight_run",
+        "cells_from": "reachable",
+        "max_cells": 10,
+        "auto_place": True,
+        "cause": "cable",
+        "colour": "#111111",
+        "description": "A loose cable lying along a straight run of cells",
+    },
+    {
+        "name": "flip",
+        "label": "Flip robot",
+        "placement": "none",
+        "cells_from": None,
+        "max_cells": 0,
+        "auto_place": False,
+        "cause": "wheels_off_ground",
+        "colour": "#dc2626",
+        "description": "A knock that tips the robot over",
+    },
+]
+
+
+@router.get("/anomaly-kinds", tags=["meta"])
+def anomaly_kinds() -> list[dict]:
+    """Every anomaly kind the dashboard can place, with how it is placed and drawn."""
+    return _ANOMALY_KINDS
+
+
 # -- runs ------------------------------------------------------------------------------------
 @router.post(
     "/runs", response_model=s.RunSummary, status_code=201, tags=["runs"], responses=_errors(422)
