@@ -1,0 +1,55 @@
+// Dashboard of the vacuum recovery lab: loads what the page needs from the REST API, then
+// keeps it live from the event stream (WS /api/events). Plain ES modules, no build step and
+// no outside assets; the 3D view is viser's own page in an iframe.
+import { api } from "./api.js";
+import { renderBanner, wireBanner } from "./banner.js";
+import { buildDetection, renderDetection } from "./detection.js";
+import { connectEvents } from "./events.js";
+import { logEvent } from "./log.js";
+import { drawMap } from "./map.js";
+import { buildRun, renderRun } from "./run.js";
+import { setSnapshot, store, subscribe } from "./state.js";
+import { renderConnection, renderStatus } from "./status.js";
+import { buildTools, renderTools } from "./tools.js";
+import { toast } from "./toast.js";
+import { startTree } from "./tree.js";
+import { showViewer } from "./viewer.js";
+
+// The browser test reads the store (route, grid, state) to aim its clicks.
+window.dashboard = store;
+
+function onEvent(event) {
+  if (event.type === "snapshot" || event.type === "hello") {
+    if (event.data) setSnapshot(event.data);
+  } else if (event.type !== "dropped") {
+    logEvent(event);
+  }
+}
+
+async function boot() {
+  const [health, maps, fmea] = await Promise.all([
+    api("GET", "/api/health"), api("GET", "/api/maps"), api("GET", "/api/fmea"),
+  ]);
+  for (const m of maps) store.maps.set(m.name, m);
+  store.mapName = health.map;
+  store.fmea = fmea;
+  buildRun(maps, health.map);
+  buildDetection(fmea);
+  buildTools();
+  wireBanner();
+  showViewer(health.viser_port);
+  for (const render of [renderStatus, renderRun, renderTools, renderDetection, renderBanner, drawMap]) {
+    subscribe(render);
+  }
+  try {
+    setSnapshot(await api("GET", "/api/runs/current"));
+  } catch (err) {
+    if (err.status !== 409) throw err;
+    setSnapshot(null);
+  }
+  connectEvents({ onEvent, onStatus: renderConnection });
+  startTree();
+  window.addEventListener("resize", drawMap);
+}
+
+boot().catch((err) => toast(`could not load the dashboard: ${err.message}`));
