@@ -41,12 +41,9 @@ async function boot() {
   for (const render of [renderStatus, renderRun, renderTools, renderDetection, renderBanner, drawMap]) {
     subscribe(render);
   }
-  try {
-    setSnapshot(await api("GET", "/api/runs/current"));
-  } catch (err) {
-    if (err.status !== 409) throw err;
-    setSnapshot(null);
-  }
+  // Health names the current run, if any: asking /api/runs/current without one answers 409,
+  // which the browser logs as a failed request on every first visit.
+  setSnapshot(health.run_id ? await api("GET", "/api/runs/current") : null);
   connectEvents({ onEvent, onStatus: renderConnection });
   startTree();
   window.addEventListener("resize", drawMap);
