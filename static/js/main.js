@@ -27,15 +27,17 @@ function onEvent(event) {
 }
 
 async function boot() {
-  const [health, maps, fmea] = await Promise.all([
+  const [health, maps, fmea, kinds] = await Promise.all([
     api("GET", "/api/health"), api("GET", "/api/maps"), api("GET", "/api/fmea"),
+    api("GET", "/api/anomaly-kinds"),
   ]);
   for (const m of maps) store.maps.set(m.name, m);
   store.mapName = health.map;
   store.fmea = fmea;
+  store.kinds = kinds;
   buildRun(maps, health.map);
   buildDetection(fmea);
-  buildTools();
+  buildTools(kinds);
   wireBanner();
   showViewer(health.viser_port);
   for (const render of [renderStatus, renderRun, renderTools, renderDetection, renderBanner, drawMap]) {

@@ -6,11 +6,15 @@ import { currentMap, store } from "./state.js";
 
 export const COLOURS = {
   wall: "#334155", floor: "#e2e8f0", unreachable: "#94a3b8", clean: "#7dc4f0",
-  route: "#2563eb", anomaly: "#ea580c", robot: "#0f172a", heading: "#facc15", dock: "#15803d",
+  route: "#2563eb", robot: "#0f172a", heading: "#facc15", dock: "#15803d", halo: "#f8fafc",
+  // An anomaly whose kind /api/anomaly-kinds does not list (yet): still drawn, in magenta.
+  unknownAnomaly: "#c026d3",
 };
 
-// overlay.under(paint) draws above the floor and cleaned cells, overlay.over(paint) above the
-// route and the anomalies; paint(r, c, colour, inset) fills one cell.
+// overlay.under(paint, map) draws above the floor and cleaned cells, overlay.over(paint, map)
+// above the route and the anomalies; paint(r, c, colour, inset, alpha) fills one cell,
+// paint.anomaly(cells, colour, alpha) draws cells as a placed anomaly looks, and paint.px is a
+// cell's side in CSS pixels.
 let overlay = { under() {}, over() {} };
 
 export function setOverlay(layers) {
@@ -40,11 +44,14 @@ export function drawMap() {
   ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
   ctx.fillStyle = COLOURS.wall;
   ctx.fillRect(0, 0, g.w, g.h);
-  const paint = (r, c, colour, inset = 0) => {
+  const paint = (r, c, colour, inset = 0, alpha = 1) => {
+    ctx.globalAlpha = alpha;
     ctx.fillStyle = colour;
     ctx.fillRect(c * px + inset, r * px + inset, px - 2 * inset, px - 2 * inset);
+    ctx.globalAlpha = 1;
   };
   paint.px = px;
+  paint.anomaly = (cells, colour, alpha = 1) => drawAnomaly(ctx, cells, colour, px, alpha);
   map.grid.forEach((line, r) => {
     for (let c = 0; c < line.length; c++) {
       if (line[c] === ".") paint(r, c, COLOURS.floor);
@@ -57,9 +64,8 @@ export function drawMap() {
   paint(map.dock[0], map.dock[1], COLOURS.dock, Math.max(1, px / 5));
   if (snap && snap.route_ahead.length > 1) drawRoute(ctx, snap.route_ahead, px);
   if (snap) {
-    for (const a of snap.anomalies) {
-      for (const [r, c] of a.cells) paint(r, c, COLOURS.anomaly, Math.max(1, px / 4));
-    }
+    const colours = new Map(store.kinds.map((k) => [k.name, k.colour]));
+    for (const a of snap.anomalies) drawAnomaly(ctx, a.cells, colours.get(a.type) ?? COLOURS.unknownAnomaly, px);
   }
   overlay.over(paint, map);
   if (snap) drawRobot(ctx, snap.pose, px);
@@ -75,6 +81,32 @@ function drawRoute(ctx, route, px) {
     if (i === 0) ctx.moveTo(x, y); else ctx.lineTo(x, y);
   });
   ctx.stroke();
+}
+
+// A thick stroke through the cell centres, as the thing lies on the floor (a cable along its
+// run, a threshold across its doorway), with a light halo so a dark colour still shows against
+// the walls. Cells that are not neighbours start a new stroke.
+function drawAnomaly(ctx, cells, colour, px, alpha = 1) {
+  if (!cells.length) return;
+  ctx.save();
+  ctx.globalAlpha = alpha;
+  ctx.beginPath();
+  cells.forEach(([r, c], i) => {
+    const x = c * px + px / 2, y = r * px + px / 2;
+    const prev = cells[i - 1];
+    if (!prev || Math.abs(prev[0] - r) + Math.abs(prev[1] - c) !== 1) ctx.moveTo(x, y);
+    ctx.lineTo(x, y); // a lone cell: a round dot from the caps
+  });
+  ctx.lineCap = "round";
+  ctx.lineJoin = "round";
+  const width = Math.max(3, px * 0.45);
+  ctx.strokeStyle = COLOURS.halo;
+  ctx.lineWidth = width + 3;
+  ctx.stroke();
+  ctx.strokeStyle = colour;
+  ctx.lineWidth = width;
+  ctx.stroke();
+  ctx.restore();
 }
 
 function drawRobot(ctx, pose, px) {

@@ -5,6 +5,7 @@
 export const store = {
   maps: new Map(), // name -> MapInfo from /api/maps
   fmea: [], // FMEA rows from /api/fmea
+  kinds: [], // anomaly kinds from /api/anomaly-kinds: how each is placed and drawn
   snap: null, // latest RunSnapshot, or null while the server has no run
   mapName: null, // the map drawn on the canvas
 };

@@ -1,52 +1,138 @@
-// The anomaly tools: Threshold (click a doorway cell), Cable (click both ends of a straight
-// run), Flip robot (a button), and "Place on route", which lets the server choose where.
+// The anomaly tools, one per kind that GET /api/anomaly-kinds lists, built from the kind's
+// fields alone so that a kind added to the server's registry gets a working tool here:
+//   placement "cell"          arm the tool, click one cell: POST {type, cell}
+//   placement "straight_run"  arm it, click the first and the last cell: POST {type, start, end}
+//   placement "none"          a button that acts at once: POST {type}
+// While a tool is armed the cells its `cells_from` names light up as candidates, and "Place on
+// route" (for kinds with auto_place) lets the server choose where: POST {type}.
 import { api } from "./api.js";
-import { $ } from "./dom.js";
-import { isActive, store } from "./state.js";
-import { act } from "./toast.js";
+import { $, el } from "./dom.js";
 import { cellAt, drawMap, setOverlay } from "./map.js";
+import { currentMap, isActive, store } from "./state.js";
+import { act } from "./toast.js";
 
-const HINTS = {
-  null: "Pick a tool, then click the map. Doorways light up in threshold mode.",
-  doorway: "Click a highlighted doorway cell to lay a raised threshold across it, or place it on the next doorway of the route.",
-  cable: "Click the first cell of a straight run, then the last one (up to 10 cells).",
-  cable2: "Now click the last cell of the run (same row or column).",
-};
-const COLOURS = { door: "#facc15", doorHover: "#f59e0b", pick: "#ea580c" };
+const CANDIDATE = "#facc15"; // washed over the cells the armed tool can go on
+const DIMMED = "#334155"; // washed over the free cells it cannot go on
+const REFUSED = "#dc2626"; // a run preview the server would refuse (diagonal, too long)
+const IDLE_HINT = "Pick a tool, then click the map: the cells it can go on light up.";
 
-let tool = null; // "doorway" | "cable" | null
-let cableStart = null; // [r, c] of the first click in cable mode
+let armed = null; // the kind whose tool is armed, or null
+let first = null; // [r, c]: the first click of a straight run
 let hover = null; // [r, c] under the mouse
 
-const same = (a, b) => a[0] === b[0] && a[1] === b[1];
+const same = (a, b) => Boolean(a && b) && a[0] === b[0] && a[1] === b[1];
 
+// The cells of the straight run from a to b, both included; null when a and b share no row or
+// column.
 function straightRun(a, b) {
-  if (a[0] !== b[0] && a[1] !== b[1]) return [a];
+  if (a[0] !== b[0] && a[1] !== b[1]) return null;
   const dr = Math.sign(b[0] - a[0]), dc = Math.sign(b[1] - a[1]);
   const n = Math.max(Math.abs(b[0] - a[0]), Math.abs(b[1] - a[1]));
   return Array.from({ length: n + 1 }, (_, i) => [a[0] + dr * i, a[1] + dc * i]);
 }
 
+const key = ([r, c]) => `${r},${c}`;
+
+// Where a kind's tool may go on a map, as a set of "r,c" keys: "reachable" is the grid's
+// reachable floor; any other name is a list of cells the map info carries under that name
+// (e.g. "doorway_cells"); null is no list at all.
+const candidateCache = new Map();
+function candidates(kind, map) {
+  if (!kind.cells_from) return null;
+  const cacheKey = `${map.name}\n${kind.cells_from}`;
+  if (!candidateCache.has(cacheKey)) {
+    const cells = new Set();
+    if (kind.cells_from === "reachable") {
+      map.grid.forEach((line, r) => {
+        for (let c = 0; c < line.length; c++) if (line[c] === ".") cells.add(key([r, c]));
+      });
+    } else {
+      for (const cell of map[kind.cells_from] || []) cells.add(key(cell));
+    }
+    candidateCache.set(cacheKey, cells);
+  }
+  return candidateCache.get(cacheKey);
+}
+
+// With no cells_from the kind names no candidates, and the server alone judges a cell.
+function isCandidate(kind, cell) {
+  const map = currentMap();
+  const cells = map && candidates(kind, map);
+  return !cells || cells.has(key(cell));
+}
+
+const orRoute = (kind) => (kind.auto_place ? ", or press Place on route" : "");
+
+// How each placement is hinted, previewed and posted; kinds differ only in their fields. The
+// hints stay within two lines of the narrow column, so arming a tool never moves the map
+// under the mouse.
+const PLACEMENTS = {
+  cell: {
+    hint: (kind) => `${kind.label}: click a highlighted cell${orRoute(kind)}.`,
+    preview: (kind) => (hover ? { cells: [hover], ok: isCandidate(kind, hover) } : null),
+    async click(kind, cell) {
+      await place({ type: kind.name, cell });
+    },
+  },
+  straight_run: {
+    hint: (kind) =>
+      first
+        ? `${kind.label}: now click the last cell, in the same row or column (up to ${kind.max_cells} cells).`
+        : `${kind.label}: click the first cell of a straight run of up to ${kind.max_cells}${orRoute(kind)}.`,
+    preview(kind) {
+      if (!first) return hover ? { cells: [hover], ok: isCandidate(kind, hover) } : null;
+      const run = straightRun(first, hover || first);
+      if (!run) return { cells: [first, hover], ok: false };
+      return { cells: run, ok: run.length <= kind.max_cells && run.every((cell) => isCandidate(kind, cell)) };
+    },
+    async click(kind, cell) {
+      if (!first) {
+        first = cell;
+        showHint();
+        drawMap();
+        return;
+      }
+      const start = first;
+      first = null;
+      if (!(await place({ type: kind.name, start, end: cell }))) showHint();
+    },
+  },
+};
+
+function showHint() {
+  $("tool-hint").textContent = armed ? PLACEMENTS[armed.placement].hint(armed) : IDLE_HINT;
+}
+
+// The candidates light up and the other free cells are dimmed, so a few doorway cells stand
+// out, and a whole floor of candidates still shows what is cleaned.
 function under(paint, map) {
-  if (tool !== "doorway") return;
-  for (const [r, c] of map.doorway_cells) paint(r, c, COLOURS.door);
-  const door = hover && map.doorways.find((d) => d.cells.some((cell) => same(cell, hover)));
-  if (door) for (const [r, c] of door.cells) paint(r, c, COLOURS.doorHover);
+  const cells = armed && candidates(armed, map);
+  if (!cells) return;
+  map.grid.forEach((line, r) => {
+    for (let c = 0; c < line.length; c++) {
+      if (line[c] === "#") continue;
+      if (cells.has(key([r, c]))) paint(r, c, CANDIDATE, 0, 0.4);
+      else paint(r, c, DIMMED, 0, 0.55);
+    }
+  });
 }
 
+// What a click would place, drawn as the placed anomaly will look, half transparent; in red
+// when the server would refuse it.
 function over(paint) {
-  if (tool !== "cable" || !cableStart) return;
-  for (const [r, c] of straightRun(cableStart, hover || cableStart)) paint(r, c, COLOURS.pick, Math.max(1, paint.px / 6));
+  const preview = armed && PLACEMENTS[armed.placement].preview(armed);
+  if (preview) paint.anomaly(preview.cells, preview.ok ? armed.colour : REFUSED, 0.6);
 }
 
-function setTool(next) {
-  tool = next;
-  cableStart = null;
-  $("tool-doorway").setAttribute("aria-checked", String(tool === "doorway"));
-  $("tool-cable").setAttribute("aria-checked", String(tool === "cable"));
-  $("tool-hint").textContent = HINTS[tool];
-  $("auto-place").disabled = !(tool && isActive(store.snap));
-  $("cancel-tool").disabled = !tool;
+function arm(kind) {
+  armed = kind;
+  first = null;
+  for (const button of $("tools").querySelectorAll("[role=radio]")) {
+    button.setAttribute("aria-checked", String(Boolean(kind) && button.dataset.kind === kind.name));
+  }
+  $("auto-place").disabled = !(kind && kind.auto_place && isActive(store.snap));
+  $("cancel-tool").disabled = !kind;
+  showHint();
   drawMap();
 }
 
@@ -55,50 +141,62 @@ async function place(body) {
     () => api("POST", "/api/runs/current/anomalies", body),
     (placed) => `placed ${placed.type}: ${placed.reason}`,
   );
-  if (out) setTool(null);
+  if (out) arm(null);
   return out;
 }
 
-async function onClick(event) {
-  const cell = cellAt(event);
-  if (!cell || !tool) return;
-  if (tool === "doorway") {
-    await place({ type: "doorway", cell });
-  } else if (!cableStart) {
-    cableStart = cell;
-    $("tool-hint").textContent = HINTS.cable2;
-    drawMap();
+function toolButton(kind) {
+  const button = el(
+    "button",
+    { className: "seg", id: `tool-${kind.name}`, title: kind.description, dataset: { kind: kind.name } },
+    el("i", { className: "sw", style: { background: kind.colour } }),
+    kind.label,
+  );
+  if (kind.placement === "none") {
+    button.classList.add("seg-action");
+    button.addEventListener("click", () => place({ type: kind.name }));
+  } else if (kind.placement in PLACEMENTS) {
+    button.setAttribute("role", "radio");
+    button.setAttribute("aria-checked", "false");
+    button.addEventListener("click", () => arm(armed === kind ? null : kind));
   } else {
-    const start = cableStart;
-    cableStart = null;
-    const out = await place({ type: "cable", start, end: cell });
-    if (!out) $("tool-hint").textContent = HINTS.cable;
+    // A placement this page does not know yet: shown, so the kind is not silently missing.
+    button.dataset.unsupported = kind.placement;
+    button.title = `${kind.description} (placement "${kind.placement}" is not supported here)`;
   }
+  return button;
+}
+
+function legendEntry(kind) {
+  return el("span", {}, el("i", { className: "sw", style: { background: kind.colour } }), kind.label.toLowerCase());
+}
+
+export function buildTools(kinds) {
+  $("tools").replaceChildren(...kinds.map(toolButton));
+  $("legend").append(...kinds.filter((k) => k.placement !== "none").map(legendEntry));
+  setOverlay({ under, over });
+  showHint();
+  $("cancel-tool").addEventListener("click", () => arm(null));
+  $("auto-place").addEventListener("click", () => armed && armed.auto_place && place({ type: armed.name }));
+  const canvas = $("map-canvas");
+  canvas.addEventListener("click", (event) => {
+    const cell = cellAt(event);
+    if (cell && armed) PLACEMENTS[armed.placement].click(armed, cell);
+  });
+  canvas.addEventListener("mousemove", (event) => onHover(cellAt(event)));
+  canvas.addEventListener("mouseleave", () => onHover(null));
+  document.addEventListener("keydown", (event) => { if (event.key === "Escape" && armed) arm(null); });
 }
 
 function onHover(cell) {
-  if ((cell ? cell.join(",") : "") === (hover ? hover.join(",") : "")) return;
+  if (same(cell, hover) || (!cell && !hover)) return;
   hover = cell;
-  if (tool) drawMap();
-}
-
-export function buildTools() {
-  setOverlay({ under, over });
-  $("tool-doorway").addEventListener("click", () => setTool(tool === "doorway" ? null : "doorway"));
-  $("tool-cable").addEventListener("click", () => setTool(tool === "cable" ? null : "cable"));
-  $("flip").addEventListener("click", () => place({ type: "flip" }));
-  $("cancel-tool").addEventListener("click", () => setTool(null));
-  $("auto-place").addEventListener("click", () => tool && place({ type: tool }));
-  const canvas = $("map-canvas");
-  canvas.addEventListener("click", onClick);
-  canvas.addEventListener("mousemove", (e) => onHover(cellAt(e)));
-  canvas.addEventListener("mouseleave", () => onHover(null));
-  document.addEventListener("keydown", (e) => { if (e.key === "Escape") setTool(null); });
+  if (armed) drawMap();
 }
 
 export function renderTools(snap) {
   const running = isActive(snap);
-  for (const id of ["tool-doorway", "tool-cable", "flip"]) $(id).disabled = !running;
-  $("auto-place").disabled = !(running && tool);
-  if (!running && tool) setTool(null);
+  for (const button of $("tools").children) button.disabled = !running || "unsupported" in button.dataset;
+  $("auto-place").disabled = !(running && armed && armed.auto_place);
+  if (!running && armed) arm(null);
 }
