@@ -21,13 +21,15 @@ export function setOverlay(layers) {
   overlay = { under() {}, over() {}, ...layers };
 }
 
+// Whole pixels per cell, as many as the box's width allows; the canvas is then sized to the
+// cells exactly (CSS and backing store alike), so a cell is square on screen and a click's
+// position divides into cells without drift.
 function geometry() {
   const map = currentMap();
-  const canvas = $("map-canvas");
   if (!map) return null;
-  const width = canvas.clientWidth || 360;
+  const width = $("map-box").clientWidth || 360;
   const px = Math.max(3, Math.floor(width / map.cols));
-  return { map, canvas, px, w: px * map.cols, h: px * map.rows };
+  return { map, canvas: $("map-canvas"), px, w: px * map.cols, h: px * map.rows };
 }
 
 export function drawMap() {
@@ -38,8 +40,9 @@ export function drawMap() {
   if (canvas.width !== Math.round(g.w * dpr) || canvas.height !== Math.round(g.h * dpr)) {
     canvas.width = Math.round(g.w * dpr);
     canvas.height = Math.round(g.h * dpr);
-    canvas.style.height = `${g.h}px`;
   }
+  canvas.style.width = `${g.w}px`;
+  canvas.style.height = `${g.h}px`;
   const ctx = canvas.getContext("2d");
   ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
   ctx.fillStyle = COLOURS.wall;
