@@ -187,9 +187,11 @@ def pixel(page, cell: list[int], at: float = 0.5) -> tuple[int, int, int]:
             """([[r, c], at]) => {
                 const canvas = document.querySelector('#map-canvas');
                 const map = window.dashboard.maps.get(window.dashboard.mapName);
-                const px = Math.floor(canvas.clientWidth / map.cols), dpr = canvas.width / canvas.clientWidth;
+                const px = Math.floor(canvas.clientWidth / map.cols);
+                const dpr = canvas.width / canvas.clientWidth;
                 const pos = (i) => Math.floor((i + at) * px * dpr);
-                return [...canvas.getContext('2d').getImageData(pos(c), pos(r), 1, 1).data.slice(0, 3)];
+                const rgba = canvas.getContext('2d').getImageData(pos(c), pos(r), 1, 1).data;
+                return [...rgba.slice(0, 3)];
             }""",
             [cell, at],
         )
@@ -292,7 +294,8 @@ def test_threshold_tool_recovery_starts_and_finishes(browser, base_url, kinds):
             """() => {
                 const seen = window.seen = { states: [], trees: [] };
                 const keep = (list, value) => { if (list.at(-1) !== value) list.push(value); };
-                const pill = document.querySelector('#state'), tree = document.querySelector('#tree-name');
+                const pill = document.querySelector('#state');
+                const tree = document.querySelector('#tree-name');
                 new MutationObserver(() => keep(seen.states, pill.dataset.state))
                     .observe(pill, { attributes: true, attributeFilter: ['data-state'] });
                 new MutationObserver(() => keep(seen.trees, tree.textContent))
