@@ -88,27 +88,37 @@ function drawRoute(ctx, route, px) {
 
 // A thick stroke through the cell centres, as the thing lies on the floor (a cable along its
 // run, a threshold across its doorway), with a light halo so a dark colour still shows against
-// the walls. Cells that are not neighbours start a new stroke.
+// the walls. Cells that are not neighbours start a new stroke; a lone cell is a dot (a stroke
+// of zero length draws nothing).
 function drawAnomaly(ctx, cells, colour, px, alpha = 1) {
-  if (!cells.length) return;
+  const pieces = [];
+  cells.forEach((cell, i) => {
+    const prev = cells[i - 1];
+    const joined = prev && Math.abs(prev[0] - cell[0]) + Math.abs(prev[1] - cell[1]) === 1;
+    if (joined) pieces.at(-1).push(cell);
+    else pieces.push([cell]);
+  });
+  const centre = ([r, c]) => [c * px + px / 2, r * px + px / 2];
+  const width = Math.max(3, px * 0.45);
   ctx.save();
   ctx.globalAlpha = alpha;
-  ctx.beginPath();
-  cells.forEach(([r, c], i) => {
-    const x = c * px + px / 2, y = r * px + px / 2;
-    const prev = cells[i - 1];
-    if (!prev || Math.abs(prev[0] - r) + Math.abs(prev[1] - c) !== 1) ctx.moveTo(x, y);
-    ctx.lineTo(x, y); // a lone cell: a round dot from the caps
-  });
   ctx.lineCap = "round";
   ctx.lineJoin = "round";
-  const width = Math.max(3, px * 0.45);
-  ctx.strokeStyle = COLOURS.halo;
-  ctx.lineWidth = width + 3;
-  ctx.stroke();
-  ctx.strokeStyle = colour;
-  ctx.lineWidth = width;
-  ctx.stroke();
+  for (const [halo, colourOf] of [[3, COLOURS.halo], [0, colour]]) {
+    ctx.strokeStyle = ctx.fillStyle = colourOf;
+    ctx.lineWidth = width + halo;
+    for (const piece of pieces) {
+      ctx.beginPath();
+      if (piece.length === 1) {
+        const [x, y] = centre(piece[0]);
+        ctx.arc(x, y, Math.max(width / 2, px * 0.35) + halo / 2, 0, 2 * Math.PI);
+        ctx.fill();
+      } else {
+        piece.forEach((cell, i) => (i === 0 ? ctx.moveTo(...centre(cell)) : ctx.lineTo(...centre(cell))));
+        ctx.stroke();
+      }
+    }
+  }
   ctx.restore();
 }
 

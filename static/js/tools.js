@@ -69,7 +69,7 @@ const orRoute = (kind) => (kind.auto_place ? ", or press Place on route" : "");
 const PLACEMENTS = {
   cell: {
     hint: (kind) => `${kind.label}: click a highlighted cell${orRoute(kind)}.`,
-    preview: (kind) => (hover ? { cells: [hover], ok: isCandidate(kind, hover) } : null),
+    preview: (kind) => (hover ? { cells: [hover], ok: isCandidate(kind, hover), cell: true } : null),
     async click(kind, cell) {
       await place({ type: kind.name, cell });
     },
@@ -117,11 +117,15 @@ function under(paint, map) {
   });
 }
 
-// What a click would place, drawn as the placed anomaly will look, half transparent; in red
-// when the server would refuse it.
+// What a click would place, half transparent, in red when the server would refuse it: a run
+// as the placed anomaly will look, a single cell as the cell (the server may cover more, e.g.
+// the whole doorway that holds it).
 function over(paint) {
   const preview = armed && PLACEMENTS[armed.placement].preview(armed);
-  if (preview) paint.anomaly(preview.cells, preview.ok ? armed.colour : REFUSED, 0.6);
+  if (!preview) return;
+  const colour = preview.ok ? armed.colour : REFUSED;
+  if (preview.cell) for (const [r, c] of preview.cells) paint(r, c, colour, Math.max(1, paint.px / 8), 0.75);
+  else paint.anomaly(preview.cells, colour, 0.6);
 }
 
 function arm(kind) {
