@@ -2,14 +2,13 @@
 
 export const $ = (id) => document.getElementById(id);
 
-// el("span", { className: "dot", dataset: { status }, attrs: { role: "radio" } }, child, "text")
+// el("span", { className: "dot", dataset: { status }, style: { paddingLeft } }, child, "text")
 export function el(tag, props = {}, ...children) {
   const node = document.createElement(tag);
-  const { dataset, style, attrs, ...rest } = props;
+  const { dataset, style, ...rest } = props;
   Object.assign(node, rest);
   if (dataset) Object.assign(node.dataset, dataset);
   if (style) Object.assign(node.style, style);
-  for (const [name, value] of Object.entries(attrs || {})) node.setAttribute(name, value);
   node.append(...children);
   return node;
 }

@@ -4,7 +4,7 @@
 import { $ } from "./dom.js";
 import { currentMap, store } from "./state.js";
 
-export const COLOURS = {
+const COLOURS = {
   wall: "#334155", floor: "#e2e8f0", unreachable: "#94a3b8", clean: "#7dc4f0",
   route: "#2563eb", robot: "#0f172a", heading: "#facc15", dock: "#15803d", halo: "#f8fafc",
   // An anomaly whose kind /api/anomaly-kinds does not list (yet): still drawn, in magenta.

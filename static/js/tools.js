@@ -6,6 +6,7 @@
 // While a tool is armed the cells its `cells_from` names light up as candidates, and "Place on
 // route" (for kinds with auto_place) lets the server choose where: POST {type}.
 import { api } from "./api.js";
+import { cellKey, cellsFrom, sameCell, straightRun } from "./cells.js";
 import { $, el } from "./dom.js";
 import { cellAt, drawMap, setOverlay } from "./map.js";
 import { currentMap, isActive, store } from "./state.js";
@@ -20,45 +21,11 @@ let armed = null; // the kind whose tool is armed, or null
 let first = null; // [r, c]: the first click of a straight run
 let hover = null; // [r, c] under the mouse
 
-const same = (a, b) => Boolean(a && b) && a[0] === b[0] && a[1] === b[1];
-
-// The cells of the straight run from a to b, both included; null when a and b share no row or
-// column.
-function straightRun(a, b) {
-  if (a[0] !== b[0] && a[1] !== b[1]) return null;
-  const dr = Math.sign(b[0] - a[0]), dc = Math.sign(b[1] - a[1]);
-  const n = Math.max(Math.abs(b[0] - a[0]), Math.abs(b[1] - a[1]));
-  return Array.from({ length: n + 1 }, (_, i) => [a[0] + dr * i, a[1] + dc * i]);
-}
-
-const key = ([r, c]) => `${r},${c}`;
-
-// Where a kind's tool may go on a map, as a set of "r,c" keys: "reachable" is the grid's
-// reachable floor; any other name is a list of cells the map info carries under that name
-// (e.g. "doorway_cells"); null is no list at all.
-const candidateCache = new Map();
-function candidates(kind, map) {
-  if (!kind.cells_from) return null;
-  const cacheKey = `${map.name}\n${kind.cells_from}`;
-  if (!candidateCache.has(cacheKey)) {
-    const cells = new Set();
-    if (kind.cells_from === "reachable") {
-      map.grid.forEach((line, r) => {
-        for (let c = 0; c < line.length; c++) if (line[c] === ".") cells.add(key([r, c]));
-      });
-    } else {
-      for (const cell of map[kind.cells_from] || []) cells.add(key(cell));
-    }
-    candidateCache.set(cacheKey, cells);
-  }
-  return candidateCache.get(cacheKey);
-}
-
 // With no cells_from the kind names no candidates, and the server alone judges a cell.
 function isCandidate(kind, cell) {
   const map = currentMap();
-  const cells = map && candidates(kind, map);
-  return !cells || cells.has(key(cell));
+  const cells = map && cellsFrom(kind.cells_from, map);
+  return !cells || cells.has(cellKey(cell));
 }
 
 const orRoute = (kind) => (kind.auto_place ? ", or press Place on route" : "");
@@ -106,12 +73,12 @@ function showHint() {
 // The candidates light up and the other free cells are dimmed, so a few doorway cells stand
 // out, and a whole floor of candidates still shows what is cleaned.
 function under(paint, map) {
-  const cells = armed && candidates(armed, map);
+  const cells = armed && cellsFrom(armed.cells_from, map);
   if (!cells) return;
   map.grid.forEach((line, r) => {
     for (let c = 0; c < line.length; c++) {
       if (line[c] === "#") continue;
-      if (cells.has(key([r, c]))) paint(r, c, CANDIDATE, 0, 0.4);
+      if (cells.has(cellKey([r, c]))) paint(r, c, CANDIDATE, 0, 0.4);
       else paint(r, c, DIMMED, 0, 0.55);
     }
   });
@@ -193,7 +160,7 @@ export function buildTools(kinds) {
 }
 
 function onHover(cell) {
-  if (same(cell, hover) || (!cell && !hover)) return;
+  if (sameCell(cell, hover) || (!cell && !hover)) return;
   hover = cell;
   if (armed) drawMap();
 }
