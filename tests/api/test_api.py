@@ -7,6 +7,7 @@ Runs that the tests poke at are paused first, so each check sees one fixed state
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import httpx
 import pytest
@@ -123,10 +124,18 @@ def test_openapi_documents_every_route(client):
 def test_dashboard_is_served_without_outside_assets(client):
     page = client.get("/")
     assert page.status_code == 200 and "text/html" in page.headers["content-type"]
-    for asset in ("/app.js", "/style.css"):
+    for asset in ("/js/main.js", "/style.css"):
         assert client.get(asset).status_code == 200
         assert f'"{asset}"' in page.text
     assert "//cdn" not in page.text and "https://" not in page.text
+    # Every ES module the page imports is served by the app too, and imports nothing from outside.
+    static = Path(__file__).resolve().parents[2] / "static" / "js"
+    modules = sorted(p.name for p in static.glob("*.js"))
+    assert "main.js" in modules
+    for name in modules:
+        served = client.get(f"/js/{name}")
+        assert served.status_code == 200 and "javascript" in served.headers["content-type"]
+        assert "https://" not in served.text and "//cdn" not in served.text
 
 
 # -- run lifecycle ---------------------------------------------------------------------------
