@@ -70,13 +70,25 @@ class OwnerThread:
     ) -> None:
         self._tick, self._sim_time, self._done = tick, sim_time, done
         self._paused, self._on_exit = paused, on_exit
-        self.speed: float | None = None
+        self._speed: float | None = None
+        self._rebase = False
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
 
     @property
     def running(self) -> bool:
         return self._thread is not None
+
+    @property
+    def speed(self) -> float | None:
+        return self._speed
+
+    @speed.setter
+    def speed(self, speed: float | None) -> None:
+        # Pace from the moment of the change: measured from the start, a run slowed down would
+        # crawl until it gave back the lead it built, and one sped up would race to catch up.
+        self._speed = speed
+        self._rebase = True
 
     def start(self, speed: float | None) -> None:
         if self._thread is not None:
@@ -96,8 +108,11 @@ class OwnerThread:
     def _main(self) -> None:
         wall0, sim0 = time.perf_counter(), self._sim_time()
         while not self._stop.is_set() and not self._done():
+            if self._rebase:
+                self._rebase = False
+                wall0, sim0 = time.perf_counter(), self._sim_time()
             self._tick()
-            speed = self.speed
+            speed = self._speed
             if speed is not None and speed > 0:
                 ahead = (self._sim_time() - sim0) / speed - (time.perf_counter() - wall0)
                 if ahead > 0:
