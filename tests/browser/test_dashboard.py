@@ -328,17 +328,13 @@ def test_threshold_tool_recovery_starts_and_finishes(browser, base_url, kinds):
 
         page.click("#resume")
         # Slowed to 2x a few cells before the doorway, so the short recovery is on screen for
-        # several tree polls and snapshots. Changed while paused: a run paces itself from its
-        # last start or resume, and slowed down while running it would crawl to make up for
-        # the time it gained at 10x.
+        # several tree polls and snapshots (a run paces itself from the speed change).
         page.wait_for_function(
             f"window.dashboard.snap.route_ahead.slice(0, 4).some(c => c[0] === {target[0]}"
             f" && c[1] === {target[1]}) || window.dashboard.snap.recoveries.length > 0",
             timeout=30000,
         )
-        pause(page)
         page.select_option("#speed-select", "2")
-        page.click("#resume")
         page.wait_for_function(
             "document.querySelector('#log li[data-type=recovery_finished]') !== null", timeout=40000
         )
