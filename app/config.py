@@ -55,3 +55,9 @@ class Settings(BaseSettings):
     fmea_path: Path = REPO_ROOT / "fmea.json"
     command_timeout_s: float = Field(10.0, gt=0)
     """How long a REST handler waits for the run owner to carry out a command."""
+
+    data_dir: Path = Path("data")
+    """Folder of the run history (runs.sqlite3), relative to the working directory; created on
+    first use. One server at a time may use it."""
+    store_queue: int = Field(10_000, ge=1)
+    """Events waiting for the history's writer before new ones are dropped (and counted)."""
