@@ -7,8 +7,9 @@ run owner's answer (a future) does not stall the event loop that serves the webs
 from __future__ import annotations
 
 import importlib.metadata
+from typing import Annotated, Literal
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter, Query, Request, Response
 
 from app.api import schemas as s
 from app.api.deps import ServiceDep, SettingsDep
@@ -21,6 +22,10 @@ _ERRORS = {
     422: {"model": s.ErrorBody, "description": "Invalid input; `field` names the culprit"},
 }
 """Documented in OpenAPI on every route; the bodies all have the ErrorBody shape."""
+
+MAX_RUNS_PAGE = 1000
+"""Runs per page of GET /api/runs at most, and when no limit is given."""
+MAX_EVENTS_PAGE = 5000
 
 
 def _version() -> str:
@@ -72,9 +77,19 @@ def start_run(body: s.RunRequest, service: ServiceDep) -> s.RunSummary:
     return service.start_run(body)
 
 
-@router.get("/runs", response_model=list[s.RunSummary], tags=["runs"])
-def list_runs(service: ServiceDep) -> list[s.RunSummary]:
-    return service.list_runs()
+@router.get("/runs", response_model=list[s.RunSummary], tags=["runs"], responses=_errors(422))
+def list_runs(
+    response: Response,
+    service: ServiceDep,
+    limit: Annotated[int, Query(ge=1, le=MAX_RUNS_PAGE)] = MAX_RUNS_PAGE,
+    offset: Annotated[int, Query(ge=0)] = 0,
+    order: Literal["oldest", "newest"] = "oldest",
+) -> list[s.RunSummary]:
+    """The run history, across restarts: one page, oldest first unless `order=newest`; the
+    `X-Total-Count` header says how many runs there are in all."""
+    runs, total = service.list_runs(limit=limit, offset=offset, newest_first=order == "newest")
+    response.headers["X-Total-Count"] = str(total)
+    return runs
 
 
 # Declared before /runs/{run_id} so "current" is never taken for an id.
@@ -85,9 +100,26 @@ def current_run(service: ServiceDep) -> s.RunSnapshot:
     return service.snapshot()
 
 
-@router.get("/runs/{run_id}", response_model=s.RunSummary, tags=["runs"], responses=_errors(404))
-def get_run(run_id: str, service: ServiceDep) -> s.RunSummary:
+@router.get("/runs/{run_id}", response_model=s.RunDetail, tags=["runs"], responses=_errors(404))
+def get_run(run_id: str, service: ServiceDep) -> s.RunDetail:
+    """One run of the history: its summary, scenario, result and how many events it has."""
     return service.get_run(run_id)
+
+
+@router.get(
+    "/runs/{run_id}/events",
+    response_model=list[s.StoredEvent],
+    tags=["runs"],
+    responses=_errors(404, 422),
+)
+def run_events(
+    run_id: str,
+    service: ServiceDep,
+    after_seq: Annotated[int, Query(ge=0)] = 0,
+    limit: Annotated[int, Query(ge=1, le=MAX_EVENTS_PAGE)] = 500,
+) -> list[s.StoredEvent]:
+    """A run's events with seq above `after_seq`, oldest first: page on with the last seq."""
+    return service.run_events(run_id, after_seq=after_seq, limit=limit)
 
 
 @router.post(

@@ -25,9 +25,14 @@ STOPPED = "stopped"
 run started over it). The run itself records that as error with detail "stopped by command";
 the API tells it apart so a run list shows who ended what."""
 
-ApiRunState = RunState | Literal["stopped"]
+INTERRUPTED = "interrupted"
+"""The state of a run in the history that was still going when its server died (a crash, a
+kill -9): its events are kept up to the last commit."""
+
+ApiRunState = RunState | Literal["stopped", "interrupted"]
 """A run's state as the API reports it: the run's own states (idle, cleaning, paused,
-returning, docked, error; recovering and awaiting_intervention are details), or "stopped"."""
+returning, docked, error; recovering and awaiting_intervention are details), "stopped", or, in
+the history, "interrupted"."""
 
 
 class ErrorBody(BaseModel):
@@ -206,6 +211,32 @@ class RunSummary(BaseModel):
     coverage: float
     recoveries: int
     interventions: int
+
+
+class RunDetail(RunSummary):
+    """One run as the history keeps it: its summary, what it ran and how it ended."""
+
+    scenario: dict[str, Any]
+    """The scenario the run was built from (the format of `python -m app run --scenario`)."""
+    result: dict[str, Any] | None
+    """The run's result (as `python -m app run --json` prints it) once it has ended; None while
+    it goes and for an interrupted run."""
+    events: int
+    """Events stored so far (GET /api/runs/{id}/events); the current run's lag up to a second."""
+    events_dropped: int
+    """Events the history lost because its write queue was full (their seq numbers are gaps)."""
+
+
+class StoredEvent(BaseModel):
+    """One event of a run as the history keeps it: the websocket's message plus its `seq`."""
+
+    seq: int
+    """1, 2, ... within the run, in publishing order."""
+    type: str
+    run_id: str
+    sim_time: float
+    wall_time: float
+    data: dict[str, Any]
 
 
 class AnomalyKindInfo(BaseModel):

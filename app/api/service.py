@@ -4,6 +4,8 @@ The service starts and stops runs, forwards commands to the run's owner thread (
 future it returns) and turns the run's immutable `RunSnapshot` and bus events into the API's
 schemas. It never touches the simulator or the pipeline: everything it shows comes from the
 snapshot, and work that needs the live run (placing an anomaly on the route) is a run command.
+It keeps only the current run in memory: every run's row and events go to the run history
+(`app.store`), and past runs are read back from there.
 
 Only this module knows runtime's API: when it changes, nothing else on the web side does.
 """
@@ -33,6 +35,7 @@ from app.pipeline.recovery.fmea import FmeaError, FmeaTable
 from app.runtime import Run, RunSnapshot, RunState
 from app.runtime.build import load_run_fmea
 from app.scenario import Scenario, ScenarioError
+from app.store import FILE_NAME, RunStore
 from app.view import SceneFrame, frame_from_snapshot
 
 log = logging.getLogger(__name__)
@@ -53,18 +56,24 @@ class _RunRecord:
 class RunService:
     """Starts runs, forwards commands, and serves snapshots and events (thread-safe)."""
 
-    def __init__(self, settings: Settings) -> None:
+    def __init__(self, settings: Settings, *, store: RunStore | None = None) -> None:
+        """Opens the run history in `settings.data_dir` unless given `store` (raises
+        `app.store.StoreError` when it cannot be used); the service closes it."""
         self.settings = settings
         self.default_map = settings.map
         self._lock = threading.RLock()
         self._grids: dict[str, tuple[GridMap, list[Doorway]]] = {}
         self._sources: dict[str, str] = {}
         """Map name (as /api/maps lists it) -> what it was loaded from (bundled name or path)."""
-        self._records: dict[str, _RunRecord] = {}
+        self.store = store or RunStore(
+            settings.data_dir / FILE_NAME, queue_size=settings.store_queue
+        )
         self._current: _RunRecord | None = None
-        self._ids = itertools.count(1)
+        # Ids stay unique across restarts: they go on from the history's highest.
+        self._ids = itertools.count(self.store.last_number() + 1)
         self.bus = EventBus(history=0)
         """The one bus every run of this service publishes on (the websocket reads it)."""
+        self.bus.subscribe(self._record_event)
         self._snapshot_cache: tuple[tuple[object, ...], dict[str, Any]] | None = None
         self._fmea: FmeaTable | None = None
         self._fmea_error: str | None = None
@@ -80,6 +89,7 @@ class RunService:
             record = self._current
         if record is not None:
             self._end(record, stopped=not record.run.finished)
+        self.store.close()
 
     # -- maps and FMEA -----------------------------------------------------------------------
     def _source(self, name_or_source: str) -> str:
@@ -155,16 +165,22 @@ class RunService:
                 self._end(previous, stopped=True)
             elif previous is not None:
                 self._end(previous, stopped=False)
+            number = next(self._ids)
             record = _RunRecord(
-                id=f"run-{next(self._ids)}",
+                id=f"run-{number}",
                 request=request,
                 scenario=scenario,
                 run=run,
                 speed=speed,
                 started_at=time.time(),
             )
-            self._records[record.id] = record
             self._current = record
+            self.store.begin_run(
+                record.id, number, **self._row(record), scenario=scenario.to_dict()
+            )
+            self.store.watch(record.id, lambda: self._progress(record))
+            # Committed before the run publishes anything: a history page always holds it.
+            self.store.flush(self.settings.command_timeout_s)
         run.start(None if speed == "max" else float(speed))
         return self._summary(record)
 
@@ -179,19 +195,53 @@ class RunService:
                 log.warning("run %s did not stop within the command timeout", record.id)
         run.shutdown()
         if record.ended_at is None:
-            record.ended_at = time.time()
+            # A run that ended by itself ended when its last snapshot was taken, not now.
+            record.ended_at = run.snapshot.wall_time if run.finished else time.time()
+        # The owner thread has stopped: the run's result can be read from this thread.
+        result = convert.plain(run.result().to_dict())
+        self.store.finish_run(record.id, **self._row(record), result=result)
+        if not self.store.flush(self.settings.command_timeout_s):
+            log.warning("run history: run %s's end was not committed in time", record.id)
 
-    def list_runs(self) -> list[s.RunSummary]:
-        with self._lock:
-            records = list(self._records.values())
-        return [self._summary(r) for r in records]
+    def list_runs(
+        self, *, limit: int, offset: int = 0, newest_first: bool = False
+    ) -> tuple[list[s.RunSummary], int]:
+        """One page of the history (oldest first unless `newest_first`) and the number of
+        runs in all; the current run is shown live."""
+        rows, total = self.store.list_runs(limit=limit, offset=offset, newest_first=newest_first)
+        current = self._current
+        return [
+            self._summary(current)
+            if current is not None and row["id"] == current.id
+            else _stored_summary(row)
+            for row in rows
+        ], total
 
-    def get_run(self, run_id: str) -> s.RunSummary:
-        with self._lock:
-            record = self._records.get(run_id)
-        if record is None:
+    def get_run(self, run_id: str) -> s.RunDetail:
+        row = self.store.get_run(run_id)
+        current = self._current
+        if current is not None and current.id == run_id:
+            summary = self._summary(current)
+            scenario = current.scenario.to_dict()
+        elif row is not None:
+            summary, scenario = _stored_summary(row), row["scenario"]
+        else:
             raise NotFound(f"run_id: no run with id {run_id!r}", field="run_id")
-        return self._summary(record)
+        return s.RunDetail(
+            **summary.model_dump(),
+            scenario=scenario,
+            result=row["result"] if row is not None else None,
+            events=row["events"] if row is not None else 0,
+            events_dropped=row["events_dropped"] if row is not None else 0,
+        )
+
+    def run_events(self, run_id: str, *, after_seq: int = 0, limit: int) -> list[s.StoredEvent]:
+        """A run's stored events with seq > `after_seq`, oldest first (the current run's up to
+        the history's last commit)."""
+        events = self.store.events(run_id, after_seq=after_seq, limit=limit)
+        if not events and self.store.get_run(run_id) is None:
+            raise NotFound(f"run_id: no run with id {run_id!r}", field="run_id")
+        return [s.StoredEvent.model_validate(e) for e in events]
 
     def current_state(self) -> tuple[str | None, str | None]:
         record = self._current
@@ -344,6 +394,65 @@ class RunService:
             ],
         )
 
+    # -- the run history ---------------------------------------------------------------------
+    def _row(self, record: _RunRecord) -> dict[str, Any]:
+        """The run's summary as history columns."""
+        return self._summary(record).model_dump(mode="json", exclude={"id"})
+
+    def _progress(self, record: _RunRecord) -> dict[str, Any]:
+        """What the history asks before each commit (on its writer thread: snapshot only)."""
+        snap = record.run.snapshot
+        return {
+            "sim_time": snap.sim_time,
+            "coverage": snap.coverage,
+            "recoveries": len(snap.recoveries),
+            "interventions": len(snap.interventions),
+            "speed": record.speed,
+        }
+
+    def _record_event(self, event: Event) -> None:
+        """Bus subscriber (on the run owner's thread): hand the event to the history's queue,
+        and the run's state when it changes or the run ends."""
+        record = self._current
+        if record is None:
+            return
+        try:
+            message = self._event_message(event)
+            kind, data = message["type"], message["data"]
+            urgent = kind in ("state_changed", "run_finished")
+            self.store.add_event(
+                record.id, kind, message["sim_time"], message["wall_time"], data, urgent=urgent
+            )
+            if not urgent:
+                return
+            state = str(data.get("state"))
+            stopped = record.stopped and state == RunState.ERROR
+            if kind == "state_changed":
+                detail = data.get("detail") or None
+                self.store.update_run(
+                    record.id,
+                    state=s.STOPPED if stopped else state,
+                    detail=convert.STOPPED_DETAIL if stopped else detail,
+                )
+            else:
+                # On the owner thread the live result is safe to read, and the snapshot is a
+                # tick behind; the end is saved now, not when the next run replaces this one.
+                result = record.run.result()
+                self.store.unwatch(record.id)  # its snapshot would be older than the result
+                self.store.update_run(
+                    record.id,
+                    state=s.STOPPED if stopped else state,
+                    detail=convert.STOPPED_DETAIL if stopped else (result.detail or None),
+                    ended_at=message["wall_time"],
+                    sim_time=result.sim_time_s,
+                    coverage=result.coverage,
+                    recoveries=len(result.recoveries),
+                    interventions=len(result.interventions),
+                    result=convert.plain(result.to_dict()),
+                )
+        except Exception:  # the history must never stop a run
+            log.exception("run history: event %s of run %s not recorded", event.kind, record.id)
+
     # -- events and snapshots for the websocket and the viewer -------------------------------
     def subscribe(self, callback: Callable[[dict[str, Any]], None]) -> Callable[[], None]:
         """Call `callback(message)` for every event of every run (an `EventMessage` dict, on
@@ -438,6 +547,7 @@ class RunService:
         )
 
     def _summary(self, record: _RunRecord) -> s.RunSummary:
+        """The live record's summary (the current run)."""
         snap = record.run.snapshot
         ended = record.ended_at
         if ended is None and record.run.finished:
@@ -460,3 +570,8 @@ class RunService:
             recoveries=len(snap.recoveries),
             interventions=len(snap.interventions),
         )
+
+
+def _stored_summary(row: dict[str, Any]) -> s.RunSummary:
+    """A history row as the run list shows it."""
+    return s.RunSummary.model_validate({k: row[k] for k in s.RunSummary.model_fields})

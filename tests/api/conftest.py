@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import socket
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -22,6 +23,8 @@ from app.api.app import create_app
 from app.config import Settings
 
 TEST_MAP = Path(__file__).parent / "two_rooms.txt"
+_HISTORIES = tempfile.TemporaryDirectory(prefix="vacuum-test-history-")
+"""Every test server gets a run history of its own in here (removed when the tests end)."""
 
 
 def free_port() -> int:
@@ -65,7 +68,8 @@ def serve_app(settings: Settings, *, service=None) -> Iterator[str]:
 
 
 def server_settings(**overrides) -> Settings:
-    """Settings for a test server: the small map, max speed, no viewer, free ports."""
+    """Settings for a test server: the small map, max speed, no viewer, free ports, an empty
+    run history."""
     values = {
         "map": str(TEST_MAP),
         "speed": "max",
@@ -73,6 +77,7 @@ def server_settings(**overrides) -> Settings:
         "port": 0,
         "viser_port": free_port(),
         "snapshot_hz": 10.0,
+        "data_dir": Path(tempfile.mkdtemp(dir=_HISTORIES.name)),
     }
     values.update(overrides)
     return Settings(**values)
