@@ -12,6 +12,7 @@ import sys
 
 from app.config import MAX_SPEED, MIN_SPEED, Settings, Speed
 from app.maps import MapError, bundled_map_names, load_map
+from app.store import FILE_NAME, RunStore, StoreError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -66,6 +67,12 @@ def run(args: argparse.Namespace) -> int:
         viser_port=args.viser_port,
         speed=args.speed,
     )
+    try:
+        # A locked or corrupt history is refused here in one line, not in a lifespan traceback.
+        RunStore(settings.data_dir / FILE_NAME).close()
+    except StoreError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     import uvicorn
 
     from app.api.app import create_app
