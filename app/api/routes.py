@@ -26,6 +26,7 @@ _ERRORS = {
 MAX_RUNS_PAGE = 1000
 """Runs per page of GET /api/runs at most, and when no limit is given."""
 MAX_EVENTS_PAGE = 5000
+_TOTAL_COUNT = {"description": "How many runs the history holds", "schema": {"type": "integer"}}
 
 
 def _version() -> str:
@@ -77,7 +78,12 @@ def start_run(body: s.RunRequest, service: ServiceDep) -> s.RunSummary:
     return service.start_run(body)
 
 
-@router.get("/runs", response_model=list[s.RunSummary], tags=["runs"], responses=_errors(422))
+@router.get(
+    "/runs",
+    response_model=list[s.RunSummary],
+    tags=["runs"],
+    responses={200: {"headers": {"X-Total-Count": _TOTAL_COUNT}}, **_errors(422)},
+)
 def list_runs(
     response: Response,
     service: ServiceDep,
