@@ -68,9 +68,9 @@ def test_runs_and_their_events_are_paged_and_match_the_websocket(serve, settings
 
         listed = c.get("/api/runs")
         assert listed.headers["X-Total-Count"] == "3"
-        assert [(r["id"], r["state"]) for r in listed.json()] == [
-            (first["id"], "docked"), (second["id"], "stopped"), (third["id"], third["state"]),
-        ]  # fmt: skip
+        states = [(r["id"], r["state"]) for r in listed.json()]
+        assert states[:2] == [(first["id"], "docked"), (second["id"], "stopped")]
+        assert states[2][0] == third["id"] and states[2][1] in ("idle", "cleaning")  # live
         page = c.get("/api/runs", params={"limit": 1, "offset": 1})
         assert [r["id"] for r in page.json()] == [second["id"]]
         assert page.headers["X-Total-Count"] == "3"
