@@ -65,9 +65,9 @@ class RunService:
         self._grids: dict[str, tuple[GridMap, list[Doorway]]] = {}
         self._sources: dict[str, str] = {}
         """Map name (as /api/maps lists it) -> what it was loaded from (bundled name or path)."""
-        self.store = store or RunStore(
-            settings.data_dir / FILE_NAME, queue_size=settings.store_queue
-        )
+        if store is None:
+            store = RunStore(settings.data_dir / FILE_NAME, queue_size=settings.store_queue)
+        self.store = store
         self._current: _RunRecord | None = None
         # Ids stay unique across restarts: they go on from the history's highest.
         self._ids = itertools.count(self.store.last_number() + 1)
