@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import socket
 import subprocess
@@ -52,7 +53,7 @@ def test_unknown_map_exits_2(capsys):
     assert "atlantis" in capsys.readouterr().err
 
 
-def test_ctrl_c_stops_api_and_viser_without_a_traceback():
+def test_ctrl_c_stops_api_and_viser_without_a_traceback(tmp_path):
     port, viser_port = free_port(), free_port()
     proc = subprocess.Popen(
         [
@@ -68,6 +69,7 @@ def test_ctrl_c_stops_api_and_viser_without_a_traceback():
             str(ROOT / "tests/api/two_rooms.txt"),
         ],  # fmt: skip
         cwd=ROOT,
+        env={**os.environ, "VACUUM_DATA_DIR": str(tmp_path / "history")},
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

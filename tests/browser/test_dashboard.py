@@ -53,10 +53,11 @@ def free_port() -> int:
 
 
 @pytest.fixture(scope="module")
-def base_url():
+def base_url(tmp_path_factory):
     settings = Settings(
-        map=str(TEST_MAP), speed=5.0, viser_port=free_port(), scene_hz=4.0, snapshot_hz=8.0
-    )
+        map=str(TEST_MAP), speed=5.0, viser_port=free_port(), scene_hz=4.0, snapshot_hz=8.0,
+        data_dir=tmp_path_factory.mktemp("history"),
+    )  # fmt: skip
     port = free_port()
     server = uvicorn.Server(
         uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
