@@ -50,6 +50,40 @@ class Contacts:
     wheels_on_floor: tuple[bool, bool]
 
 
+@dataclass(frozen=True)
+class FloorScan:
+    """One sweep of the forward, downward-looking ranging array (a line-laser obstacle sensor).
+
+    Each ray starts at `origins[i]` and runs along `directions[i]`, both in the body frame
+    (x forward, y left, z up, metres, unit directions), and measured `ranges[i]` metres to the
+    first surface (`max_range` when nothing was hit). Noise is in the ranges, as a real sensor's.
+    Turning a ray into a floor height needs the robot's attitude: the reader takes it from the
+    IMU, never from the simulator.
+    """
+
+    origins: np.ndarray
+    """(N, 3) body-frame ray origins."""
+    directions: np.ndarray
+    """(N, 3) body-frame unit ray directions."""
+    ranges: np.ndarray
+    """(N,) measured ranges, metres."""
+    max_range: float
+    sim_time: float
+    """When the sweep was taken (the array samples at 20 Hz)."""
+
+
+@dataclass(frozen=True)
+class MotorLoads:
+    """What the motor controllers report: drive-wheel torque and the brush roll's load."""
+
+    wheel_torque_nm: tuple[float, float]
+    """Torque each drive-wheel motor applies (left, right), N m; saturates at the limit."""
+    wheel_torque_limit_nm: float
+    brush_load: float
+    """The brush roll's load, 0 when free running, 1 at the stall it is rated for; a cable
+    drawn into the brush raises it (how real vacuums notice a tangle)."""
+
+
 @runtime_checkable
 class RobotIO(Protocol):
     """What the pipeline may read from and command to a robot body."""
@@ -79,4 +113,16 @@ class RobotIO(Protocol):
 
     def odometry(self) -> tuple[float, float]:
         """Accumulated wheel travel (left, right) in metres, from the wheel encoders."""
+        ...
+
+    def floor_scan(self) -> FloorScan:
+        """The latest sweep of the forward floor-ranging array."""
+        ...
+
+    def wheel_drop(self) -> tuple[bool, bool]:
+        """Wheel-drop switches (left, right): the wheel's suspension at full extension."""
+        ...
+
+    def motor_loads(self) -> MotorLoads:
+        """Drive-wheel torques and the brush roll's load."""
         ...
