@@ -9,6 +9,7 @@ from app.anomalies.doorway import DoorThreshold, StripPlacement
 from app.anomalies.flip import Flip
 from app.sim.anomalies import ActiveAnomaly, AnomalySpec
 from app.sim.robot import VacuumParams
+from app.sim.sensors import FloorRangerConfig
 from app.sim.simulator import TIMESTEP, SimSnapshot, Simulator
 from app.sim.world import WallBox
 
@@ -19,6 +20,7 @@ __all__ = [
     "Cable",
     "DoorThreshold",
     "Flip",
+    "FloorRangerConfig",
     "SimSnapshot",
     "Simulator",
     "StripPlacement",

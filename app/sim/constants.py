@@ -47,12 +47,14 @@ ANOMALY_PREFIX = "anomaly{id}_"
 THRESHOLD_BODY = "anomaly{id}_threshold"
 FLIP_NAME = "flip"
 
-# Geom groups: the lidar sees only the world groups, never the robot's own geoms.
+# Geom groups: the range sensors see only the world groups, never the robot's own geoms.
 GROUP_WORLD = 0
 GROUP_ANOMALY = 1
 GROUP_DECOR = 2
 GROUP_ROBOT = 3
 LIDAR_GEOMGROUP = (1, 1, 0, 0, 0, 0)
+# The floor-ranging array looks at the floor itself (group 2, with the dock decal).
+FLOOR_SCAN_GEOMGROUP = (1, 1, 1, 0, 0, 0)
 
 # Collision bits. Ordinary solids collide through bit 1; the cable also carries bit 4 so the
 # sensor-only brush (contype 0, conaffinity 4) meets the cable and nothing else.

@@ -8,6 +8,12 @@ Only the thread that steps a `Simulator` may call any of its methods: MuJoCo kil
 if MjData is touched during `mj_step` (docs/architecture.md). Anomalies are inserted by editing
 the live `MjSpec` and `spec.recompile(model, data)`, which keeps the state bit-for-bit.
 
+Senses beyond MuJoCo's own sensors (the forward floor-ranging array, the brush roll's load, the
+localisation error of `pose()`) are modelled in `app.sim.sensors`; the floor sweep and the pose
+error are sampled here, inside `step()`, on a 20 Hz grid of sim time, each drawing its noise from
+a random stream of its own, so reading them any number of times, or switching them on, leaves
+the physics and every other reading bit-identical.
+
 Entanglement model (a cable in the brush roll): the sensor-only `brush` geom under the front of
 the belly detects real contacts with a cable (no forces: margin == gap). Such a contact while the
 robot drives forward at least `jam_min_speed` means the cable was run over and drawn under the
@@ -32,11 +38,12 @@ from app.anomalies.doorway import DoorThreshold, threshold_strip, validate_thres
 from app.anomalies.flip import Flip, validate_flip
 from app.geometry import tilt_from_quat, wrap_angle
 from app.maps import GridMap
-from app.pipeline.robot_io import Contacts, ImuReading, LidarScan, Pose2D
+from app.pipeline.robot_io import Contacts, FloorScan, ImuReading, LidarScan, MotorLoads, Pose2D
 from app.sim import anomalies as anomaly_geometry
 from app.sim import constants as names
 from app.sim.anomalies import ActiveAnomaly, AnomalySpec
 from app.sim.robot import VacuumParams, add_vacuum
+from app.sim.sensors import FloorRanger, FloorRangerConfig, PoseError, brush_load
 from app.sim.world import WallBox, add_world, wall_boxes
 
 TIMESTEP = 0.002
@@ -48,6 +55,14 @@ JAM_REARM_S = 0.5
 WHEEL_TOUCH_N = 0.05
 """A wheel touch-sensor force above this (N) counts as the wheel being on the floor."""
 BUMPER_TOUCH_N = 0.5
+SAMPLE_STEPS = 25
+"""The sample grid of the floor-ranging array and the pose error: every 50 ms of sim time
+(20 Hz, one control tick), counted from step 0."""
+FLOOR_SCAN_STREAM = 1
+POSE_ERROR_STREAM = 2
+"""Spawn keys of the random streams the floor-ranging noise and the pose error draw from: each
+is seeded from the sim seed but separate from the lidar's, so switching them on or reading them
+leaves every other reading bit-identical."""
 
 
 @dataclass(frozen=True)
@@ -137,7 +152,13 @@ class Simulator:
     """A MuJoCo robot vacuum in a world built from `grid`, spawned on the dock facing +x.
 
     Deterministic: the same map, seed and command sequence give a bit-identical trajectory. The
-    seed drives the sensor noise (lidar ranges, optional pose noise).
+    seed drives the sensor noise (lidar ranges, floor-scan ranges, optional pose error), each
+    from its own random stream.
+
+    `pose_noise_m` / `heading_noise_rad` are the stationary stds of the localisation error that
+    `pose()` adds to the true pose (a Gauss-Markov process with time constant
+    `pose_noise_tau_s`); 0 (the default) makes `pose()` exactly `true_pose()`.
+    `floor_noise_std` is the floor-scan range noise (metres), `floor_ranger` its ray geometry.
     """
 
     def __init__(
@@ -150,7 +171,11 @@ class Simulator:
         lidar_rays: int = 180,
         lidar_range: float = 8.0,
         lidar_noise_std: float = 0.005,
-        pose_noise_std: float = 0.0,
+        floor_ranger: FloorRangerConfig | None = None,
+        floor_noise_std: float = 0.003,
+        pose_noise_m: float = 0.0,
+        heading_noise_rad: float = 0.0,
+        pose_noise_tau_s: float = 5.0,
         jam_min_speed: float = 0.2,
         wall_height: float = 0.4,
         start: Pose2D | None = None,
@@ -165,9 +190,21 @@ class Simulator:
         self.lidar_period = 1.0 / lidar_hz
         self.lidar_range = lidar_range
         self.lidar_noise_std = lidar_noise_std
-        self.pose_noise_std = pose_noise_std
         self.jam_min_speed = jam_min_speed
         self._rng = np.random.default_rng(seed)
+        self._floor_ranger = FloorRanger(
+            floor_ranger or FloorRangerConfig(),
+            bumper_x=self.params.radius,
+            noise_std=floor_noise_std,
+            rng=_stream(seed, FLOOR_SCAN_STREAM),
+        )
+        self._pose_error = PoseError(
+            pose_noise_m,
+            heading_noise_rad,
+            pose_noise_tau_s,
+            dt=SAMPLE_STEPS * TIMESTEP,
+            rng=_stream(seed, POSE_ERROR_STREAM),
+        )
 
         self.walls: tuple[WallBox, ...] = tuple(wall_boxes(grid, height=wall_height))
         spec = mujoco.MjSpec()
@@ -212,6 +249,7 @@ class Simulator:
         self._ray_geomid = np.zeros(lidar_rays, dtype=np.int32)
         self._ray_dist = np.zeros(lidar_rays, dtype=np.float64)
         self._geomgroup = np.asarray(names.LIDAR_GEOMGROUP, dtype=np.uint8)
+        self._floor_scan = self._sweep_floor()
 
     # -- RobotIO ---------------------------------------------------------------------------------
     @property
@@ -219,12 +257,15 @@ class Simulator:
         return self._steps * TIMESTEP
 
     def pose(self) -> Pose2D:
-        """The localisation pose: ground truth plus optional seeded noise."""
+        """The localisation pose: ground truth plus the pose error, if any (it changes only on
+        the 20 Hz sample grid, however often it is read)."""
         true = self.true_pose()
-        if self.pose_noise_std <= 0:
+        if not self._pose_error.enabled:
             return true
-        dx, dy, dyaw = self._rng.normal(0.0, self.pose_noise_std, 3)
-        return Pose2D(true.x + dx, true.y + dy, wrap_angle(true.yaw + dyaw))
+        dx, dy, dyaw = (float(v) for v in self._pose_error.offset)
+        # Heading noise off leaves the heading exactly true (wrapping would round it).
+        yaw = wrap_angle(true.yaw + dyaw) if dyaw else true.yaw
+        return Pose2D(true.x + dx, true.y + dy, yaw)
 
     def set_body_velocity(self, v: float, w: float) -> None:
         """Forward speed v (m/s) and yaw rate w (rad/s) via the differential-drive wheel speeds."""
@@ -266,6 +307,35 @@ class Simulator:
             travel.append((angle - zero) * r)
         return (travel[0], travel[1])
 
+    def floor_scan(self) -> FloorScan:
+        """The latest sweep of the forward floor-ranging array, taken on the 20 Hz sample grid
+        inside `step()` (reading it casts nothing and draws no noise)."""
+        return self._floor_scan
+
+    def wheel_drop(self) -> tuple[bool, bool]:
+        """Wheel-drop switches: the suspension is (nearly) at full extension."""
+        lowest = self.params.suspension_range[0] + 0.0005
+        left, right = self.suspension_travel()
+        return (left <= lowest, right <= lowest)
+
+    def motor_loads(self) -> MotorLoads:
+        """Drive-wheel motor torques and the brush roll's load (see `app.sim.sensors`)."""
+        ids, p = self._ids, self.params
+        torque = self.data.actuator_force[list(ids.motors)]
+        load = brush_load(
+            self.model,
+            self.data,
+            brush_geom=ids.brush_geom,
+            jam_eq=ids.jam_eq,
+            margin=p.brush_margin,
+            rated_pull_n=2.0 * p.wheel_torque_limit / p.wheel_radius,
+        )
+        return MotorLoads(
+            wheel_torque_nm=(float(torque[0]), float(torque[1])),
+            wheel_torque_limit_nm=p.wheel_torque_limit,
+            brush_load=load,
+        )
+
     # -- commands and stepping -------------------------------------------------------------------
     def set_wheel_speeds(self, left: float, right: float) -> None:
         """Tyre speeds (m/s) of the left and right wheel, clipped to the motor's range."""
@@ -290,8 +360,7 @@ class Simulator:
             watch_brush = self._brush_watch_needed()
             if watch_brush:
                 chunk = min(chunk, BRUSH_CHECK_STEPS)
-            mujoco.mj_step(self.model, self.data, chunk)
-            self._steps += chunk
+            self._advance(chunk)
             remaining -= chunk
             if flip_ends:
                 self._update_flips()
@@ -354,12 +423,6 @@ class Simulator:
             float(d[s[names.SENSOR_SUSPENSION.format(side=side)]][0]) for side in names.WHEEL_SIDES
         ]
         return (out[0], out[1])
-
-    def wheel_drop(self) -> tuple[bool, bool]:
-        """Wheel-drop switches: the suspension is (nearly) at full extension."""
-        lowest = self.params.suspension_range[0] + 0.0005
-        left, right = self.suspension_travel()
-        return (left <= lowest, right <= lowest)
 
     def bumper(self) -> bool:
         d = self.data.sensordata[self._ids.sensor[names.SENSOR_BUMPER]]
@@ -510,6 +573,30 @@ class Simulator:
         mujoco.mj_forward(self.model, d)
 
     # -- internals -------------------------------------------------------------------------------
+    def _advance(self, n: int) -> None:
+        """`n` physics steps, sampling the floor scan and the pose error at each point of the
+        sample grid they pass. The brush and flip checks stay on the caller's chunks, so the
+        trajectory is the same as one `mj_step` of n steps."""
+        while n > 0:
+            k = min(n, SAMPLE_STEPS - self._steps % SAMPLE_STEPS)
+            mujoco.mj_step(self.model, self.data, k)
+            self._steps += k
+            n -= k
+            if self._steps % SAMPLE_STEPS == 0:
+                self._floor_scan = self._sweep_floor()
+                self._pose_error.advance()
+
+    def _sweep_floor(self) -> FloorScan:
+        # After mj_step the kinematics (xpos, flex vertices) are those the step started from,
+        # one step behind qpos; the sweep uses them throughout, as the IMU's reading does.
+        return self._floor_ranger.sweep(
+            self.model,
+            self.data,
+            self._ids.robot_body,
+            [self._ids.flexes[r.flex_name] for r in self._records.values() if r.flex_name],
+            self.sim_time,
+        )
+
     def _hinge_angles(self) -> tuple[float, float]:
         s, d = self._ids.sensor, self.data.sensordata
         out = [float(d[s[names.SENSOR_ENCODER.format(side=side)]][0]) for side in names.WHEEL_SIDES]
@@ -696,3 +783,9 @@ class Simulator:
         self._jam_anchor = anchor
         self._jammed = True
         self._jam_cable = cable
+
+
+def _stream(seed: int, key: int) -> np.random.Generator:
+    """A random generator seeded from `seed` on its own stream `key` (independent of
+    `default_rng(seed)`, the lidar's)."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(key,)))
