@@ -4,15 +4,22 @@ A scenario is JSON::
 
     {"map": "small_house", "seed": 0, "pipeline": true, "replan": true, "planner": null,
      "detection": "oracle", "auto_ack_s": 30, "max_sim_s": null,
+     "pose_noise_m": 0, "heading_noise_rad": 0,
      "anomalies": [{"type": "doorway", "cell": [r, c], "height_m": 0.022, "at_s": null},
                    {"type": "cable", "cells": [[r, c], ...], "at_s": null},
                    {"type": "flip", "at_s": 120}]}
 
 Anomalies without `at_s` are there from the start. Each anomaly's fields are its kind's (see
 `app.anomalies.ANOMALY_KINDS`): the parser loops over the registry, so a new kind's scenario
-fields need no change here. `Scenario.from_dict` is the pure parser; `load_scenario` reads a
-file; `check_against_map` validates the cells against the map. Every error is one
-`ScenarioError` naming the field.
+fields need no change here.
+
+`pose_noise_m` and `heading_noise_rad` (>= 0, default 0) are the stds of the localisation error
+the simulator adds to the pose the pipeline reads (a slowly varying, seeded error per axis:
+x and y in metres, heading in radians; docs/simulation.md); at 0 the pipeline reads the true
+pose.
+
+`Scenario.from_dict` is the pure parser; `load_scenario` reads a file; `check_against_map`
+validates the cells against the map. Every error is one `ScenarioError` naming the field.
 """
 
 from __future__ import annotations
@@ -38,6 +45,8 @@ _TOP_KEYS = {
     "detection",
     "auto_ack_s",
     "max_sim_s",
+    "pose_noise_m",
+    "heading_noise_rad",
     "anomalies",
     "name",
     "description",
@@ -60,6 +69,8 @@ class Scenario:
     detection: str = "oracle"
     auto_ack_s: float | None = 30.0
     max_sim_s: float | None = None
+    pose_noise_m: float = 0.0
+    heading_noise_rad: float = 0.0
     anomalies: tuple[AnomalyEntry, ...] = field(default=())
     name: str = ""
 
@@ -92,6 +103,10 @@ class Scenario:
             )
         auto_ack = _optional_number(data.get("auto_ack_s", 30.0), source, "auto_ack_s")
         max_sim = _optional_number(data.get("max_sim_s"), source, "max_sim_s", positive=True)
+        pose_noise = _non_negative(data.get("pose_noise_m", 0.0), source, "pose_noise_m")
+        heading_noise = _non_negative(
+            data.get("heading_noise_rad", 0.0), source, "heading_noise_rad"
+        )
         raw = data.get("anomalies", [])
         if not isinstance(raw, list):
             raise ScenarioError(f"{source}: field 'anomalies' must be a list")
@@ -108,6 +123,8 @@ class Scenario:
             detection=detection,
             auto_ack_s=auto_ack,
             max_sim_s=max_sim,
+            pose_noise_m=pose_noise,
+            heading_noise_rad=heading_noise,
             anomalies=anomalies,
             name=name,
         )
@@ -124,6 +141,11 @@ class Scenario:
             "max_sim_s": self.max_sim_s,
             "anomalies": [ANOMALY_KINDS[a.type].to_dict(a) for a in self.anomalies],
         }
+        # Written only when set, so a noise-free scenario's dict is what it always was.
+        if self.pose_noise_m:
+            out["pose_noise_m"] = self.pose_noise_m
+        if self.heading_noise_rad:
+            out["heading_noise_rad"] = self.heading_noise_rad
         if self.name:
             out["name"] = self.name
         return out
@@ -185,6 +207,13 @@ def _optional_number(value: Any, source: str, name: str, *, positive: bool = Fal
         return optional_number(value, name, positive=positive)
     except ValueError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
+
+
+def _non_negative(value: Any, source: str, name: str) -> float:
+    number = _optional_number(value, source, name)
+    if number is None:
+        raise ScenarioError(f"{source}: field '{name}' must be a number >= 0, got null")
+    return number
 
 
 def _anomaly(value: Any, source: str, where: str) -> AnomalyEntry:

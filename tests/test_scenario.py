@@ -25,6 +25,8 @@ def test_full_scenario_round_trips():
         "detection": "oracle",
         "auto_ack_s": 30,
         "max_sim_s": 600,
+        "pose_noise_m": 0.05,
+        "heading_noise_rad": 0.02,
         "anomalies": [
             {"type": "doorway", "cell": [3, 5], "height_m": 0.022},
             {"type": "cable", "cells": [[1, 8], [2, 8]], "at_s": 10},
@@ -34,6 +36,7 @@ def test_full_scenario_round_trips():
     scenario = Scenario.from_dict(data)
     assert scenario.seed == 3 and not scenario.pipeline and scenario.anomalies[2].at_s == 120
     assert scenario.anomalies[0].cells == ((3, 5),)
+    assert (scenario.pose_noise_m, scenario.heading_noise_rad) == (0.05, 0.02)
     again = Scenario.from_dict(scenario.to_dict())
     assert again == scenario
 
@@ -47,6 +50,10 @@ def test_defaults():
         30.0,
     )
     assert scenario.anomalies == () and scenario.max_sim_s is None
+    assert (scenario.pose_noise_m, scenario.heading_noise_rad) == (0.0, 0.0)
+    # A noise-free scenario writes no noise keys: its dict is what it was before they existed.
+    assert "pose_noise_m" not in scenario.to_dict()
+    assert "heading_noise_rad" not in scenario.to_dict()
 
 
 @pytest.mark.parametrize(
@@ -65,6 +72,11 @@ def test_defaults():
             "anomalies[0].cells[0]",
         ),
         ({"map": "x", "anomalies": [{"type": "flip", "at_s": -1}]}, "'anomalies[0].at_s'"),
+        ({"map": "x", "pose_noise_m": -0.01}, "'pose_noise_m'"),
+        ({"map": "x", "pose_noise_m": "0.05"}, "'pose_noise_m'"),
+        ({"map": "x", "pose_noise_m": None}, "'pose_noise_m'"),
+        ({"map": "x", "heading_noise_rad": -1}, "'heading_noise_rad'"),
+        ({"map": "x", "heading_noise_rad": True}, "'heading_noise_rad'"),
     ],
 )
 def test_bad_fields_are_named(data, field):
@@ -92,3 +104,17 @@ def test_load_scenario_file(tmp_path):
         load_scenario(path)
     with pytest.raises(ScenarioError, match="cannot read"):
         load_scenario(tmp_path / "missing.json")
+
+
+def test_pose_noise_reaches_the_simulator():
+    """The run builds its simulator with the scenario's pose noise: what the pipeline reads as
+    its pose then differs from the truth, and without noise it is the truth."""
+    from app.runtime import Run
+
+    noisy = Run(Scenario.from_dict({"map": "custom_house", "pose_noise_m": 0.05}))
+    true, read = noisy.sim.true_pose(), noisy.sim.pose()
+    assert 0 < abs(read.x - true.x) + abs(read.y - true.y) < 0.5 and read.yaw == true.yaw
+    turned = Run(Scenario.from_dict({"map": "custom_house", "heading_noise_rad": 0.02}))
+    assert turned.sim.pose().yaw != turned.sim.true_pose().yaw
+    plain = Run(Scenario.from_dict({"map": "custom_house"}))
+    assert plain.sim.pose() == plain.sim.true_pose()

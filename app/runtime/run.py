@@ -89,7 +89,12 @@ class Run:
         self.bus = bus or EventBus()
         self._wall_clock = wall_clock
         self.follower = follower or FollowerConfig()
-        self.sim = Simulator(self.grid, seed=scenario.seed)
+        self.sim = Simulator(
+            self.grid,
+            seed=scenario.seed,
+            pose_noise_m=scenario.pose_noise_m,
+            heading_noise_rad=scenario.heading_noise_rad,
+        )
         if scenario.pipeline and fmea is None:
             fmea = load_run_fmea((settings or Settings()).fmea_path)
         self.fmea = fmea
