@@ -30,7 +30,7 @@ class FloorRangerConfig:
     """
 
     emitter_height_m: float = 0.07
-    rows_ahead_m: tuple[float, ...] = (0.05, 0.15, 0.25, 0.35)
+    rows_ahead_m: tuple[float, ...] = (0.05, 0.20, 0.35)
     rays_per_row: int = 32
     half_width_m: float = 0.19
     max_range_m: float = 1.0
@@ -93,6 +93,8 @@ class FloorRanger:
         self._dist = np.zeros(count, dtype=np.float64)
         self._geomgroup = np.asarray(names.FLOOR_SCAN_GEOMGROUP, dtype=np.uint8)
         self._vertid = np.zeros(1, dtype=np.int32)
+        self._edge_model: mujoco.MjModel | None = None
+        self._half_edges: dict[int, float] = {}
 
     def sweep(
         self,
@@ -121,14 +123,13 @@ class FloorRanger:
             len(dirs),
             cfg.max_range_m,
         )
-        dist = np.where(self._dist >= 0, self._dist, math.inf)
+        dist = self._dist
+        dist[dist < 0] = math.inf
         if flex_ids:
             reach = np.minimum(dist, cfg.max_range_m)
-            ends = origin + dirs * reach[:, None]
-            fan_lo = np.minimum(ends.min(axis=0), origin)
-            fan_hi = np.maximum(ends.max(axis=0), origin)
+            fan_radius = float(reach.max())
             for flex in flex_ids:
-                self._cast_flex(model, data, flex, origin, dirs, dist, reach, (fan_lo, fan_hi))
+                self._cast_flex(model, data, flex, origin, dirs, dist, reach, fan_radius)
         hit = dist <= cfg.max_range_m
         # One draw per ray and sweep whether it hit or not, so the stream never depends on
         # what the rays saw.
@@ -143,6 +144,16 @@ class FloorRanger:
             sim_time=sim_time,
         )
 
+    def _half_edge(self, model: mujoco.MjModel, flex: int) -> float:
+        """Half the flex's longest edge, allowing it to stretch by half (cached per model)."""
+        if model is not self._edge_model:
+            self._edge_model, self._half_edges = model, {}
+        if flex not in self._half_edges:
+            adr, num = int(model.flex_edgeadr[flex]), int(model.flex_edgenum[flex])
+            rest = model.flexedge_length0[adr : adr + num]
+            self._half_edges[flex] = 0.75 * float(rest.max()) if num else 0.0
+        return self._half_edges[flex]
+
     def _cast_flex(
         self,
         model: mujoco.MjModel,
@@ -152,16 +163,19 @@ class FloorRanger:
         dirs: np.ndarray,
         dist: np.ndarray,
         reach: np.ndarray,
-        fan_box: tuple[np.ndarray, np.ndarray],
+        fan_radius: float,
     ) -> None:
-        """Lower `dist` where a ray meets the flex before its geom hit (`reach`, the rays'
-        lengths up to that hit; `fan_box`, the bounding box of the whole fan)."""
+        """Lower `dist` where a ray meets the flex before its geom hit (`reach`: the rays'
+        lengths up to that hit, at most `fan_radius`)."""
         adr, num = int(model.flex_vertadr[flex]), int(model.flex_vertnum[flex])
         verts = data.flexvert_xpos[adr : adr + num]
         pad = float(model.flex_radius[flex]) + 1e-4
+        # The common case, and cheap: the cable is out of the fan's reach. Every point of an
+        # edge lies within half its length of a vertex.
+        nearest = float(np.min(np.sum((verts - origin) ** 2, axis=1)))
+        if nearest > (fan_radius + pad + self._half_edge(model, flex)) ** 2:
+            return
         lo, hi = verts.min(axis=0) - pad, verts.max(axis=0) + pad
-        if (lo > fan_box[1]).any() or (hi < fan_box[0]).any():
-            return  # the cable is nowhere near the fan: the common case, and cheap
         # Slab test of every ray segment against the cable's box; a zero direction component
         # gives +-inf (inside the slab) or an empty interval (outside), as it should.
         with np.errstate(divide="ignore", invalid="ignore"):

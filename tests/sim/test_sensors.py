@@ -34,6 +34,7 @@ HOUSE = """
 # North-south across the robot's path east from the dock, as in test_cable.py.
 CABLE = Cable(tuple((r, 4) for r in range(2, 8)))
 TICK = 25
+ROWS = 3
 CRUISE = 0.3
 
 
@@ -97,21 +98,21 @@ def test_flat_floor_rays_land_on_the_floor_at_their_rows(room: GridMap) -> None:
     sim.step(250)  # settled on its suspension
     scan = sim.floor_scan()
     n = len(scan.ranges)
-    assert scan.origins.shape == scan.directions.shape == (n, 3) and n == 4 * 32
+    assert scan.origins.shape == scan.directions.shape == (n, 3) and n == ROWS * 32
     assert np.allclose(np.linalg.norm(scan.directions, axis=1), 1.0)
     origins, dirs = world_rays(sim, scan)
     assert np.allclose(scan.ranges, expected_ranges(origins, dirs, sim.walls), atol=1e-9)
     hits = world_hits(sim, scan)
     assert np.abs(hits[:, 2]).max() < 1e-9
-    # Four straight rows across the robot, 0.05-0.35 m ahead of the bumper, wider than it.
+    # Three straight rows across the robot, 0.05-0.35 m ahead of the bumper, wider than it.
     pose = sim.true_pose()
     c, s = math.cos(pose.yaw), math.sin(pose.yaw)
     dx, dy = hits[:, 0] - pose.x, hits[:, 1] - pose.y
-    ahead = (c * dx + s * dy).reshape(4, 32) - sim.params.radius
+    ahead = (c * dx + s * dy).reshape(ROWS, 32) - sim.params.radius
     # Nominal rows; the far ones land ~1 cm long because the robot rests pitched 0.3 deg.
-    assert ahead.mean(axis=1) == pytest.approx([0.05, 0.15, 0.25, 0.35], abs=0.012)
+    assert ahead.mean(axis=1) == pytest.approx([0.05, 0.20, 0.35], abs=0.012)
     assert np.ptp(ahead, axis=1).max() < 0.002
-    lateral = (-s * dx + c * dy).reshape(4, 32)
+    lateral = (-s * dx + c * dy).reshape(ROWS, 32)
     assert lateral.min() < -sim.params.radius and lateral.max() > sim.params.radius
 
 
@@ -139,7 +140,7 @@ def test_a_door_threshold_ahead_reads_a_raised_straight_line_across(house: GridM
     # Square to the strip, 0.7 m above it, driving south through the middle of the door.
     sim = Simulator(house, floor_noise_std=0.0, start=Pose2D(strip.x, strip.y + 0.7, -math.pi / 2))
     sim.add_anomaly(DoorThreshold((5, 4)))
-    peaks = np.zeros(4 * 32)
+    peaks = np.zeros(ROWS * 32)
     lines = 0
     sim.set_body_velocity(CRUISE, 0.0)
     # Until the bumper reaches the ridge's foot: every row has passed over its crest by then.
@@ -147,7 +148,7 @@ def test_a_door_threshold_ahead_reads_a_raised_straight_line_across(house: GridM
         sim.step(TICK)
         hits = world_hits(sim, sim.floor_scan())
         peaks = np.maximum(peaks, hits[:, 2])
-        for row in hits.reshape(4, 32, 3):
+        for row in hits.reshape(ROWS, 32, 3):
             raised = row[:, 2] > 0.008
             if raised.all():
                 # All 32 rays of the row on the ridge, on one line along the strip (the robot
@@ -165,7 +166,7 @@ def test_a_cable_ahead_reads_raised_hits_only_the_flex_cast_can_see(room: GridMa
     sim = Simulator(room, floor_noise_std=0.0)
     sim.add_anomaly(CABLE)
     cable_x = float(sim.anomalies()[0].vertices[:, 0].mean())  # type: ignore[index]
-    peaks = np.zeros(4 * 32)
+    peaks = np.zeros(ROWS * 32)
     sim.set_body_velocity(CRUISE, 0.0)
     while sim.true_pose().x + sim.params.radius < cable_x - 0.03:
         sim.step(TICK)
