@@ -155,7 +155,9 @@ def add_vacuum(spec: mujoco.MjSpec, params: VacuumParams, pos: tuple[float, floa
         mass=0.0,
         contype=0,
         conaffinity=names.COLLIDE_CABLE,
-        # margin == gap: contacts are detected within the margin but never make forces.
+        # margin == gap: contacts detected within the margin, meant to make no force. A flex
+        # contact does not get the gap in mujoco 4.0.1, so the brush presses on a cable lightly
+        # (~0.2 N, docs/simulation.md); changing it would change every cable run.
         margin=params.brush_margin,
         gap=params.brush_margin,
         group=robot_group,

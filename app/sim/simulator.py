@@ -15,14 +15,15 @@ a random stream of its own, so reading them any number of times, or switching th
 the physics and every other reading bit-identical.
 
 Entanglement model (a cable in the brush roll): the sensor-only `brush` geom under the front of
-the belly detects real contacts with a cable (no forces: margin == gap). Such a contact while the
-robot drives forward at least `jam_min_speed` means the cable was run over and drawn under the
-belly, so the brush jams: the pre-allocated `connect` equality pins the brush point to the world
-and the robot cannot make progress. Pushing a cable slowly with the front bevel does not jam
-(the cable stays ahead of the brush, and below that speed a real brush roll clears it).
-`release_entanglement()` (what a recovery does once the cable is handled), `right_robot()` (a
-person lifting the robot) or removing that cable frees it; the brush re-arms once it has been
-clear of every cable for `JAM_REARM_S`.
+the belly detects real contacts with a cable (margin == gap, meant to make no force; a flex
+contact does not get the gap, so it presses on the cable lightly, docs/simulation.md). Such a
+contact while the robot drives forward at least `jam_min_speed` means the cable was run over
+and drawn under the belly, so the brush jams: the pre-allocated `connect` equality pins the
+brush point to the world and the robot cannot make progress. Pushing a cable slowly with the
+front bevel does not jam (the cable stays ahead of the brush, and below that speed a real brush
+roll clears it). `release_entanglement()` (what a recovery does once the cable is handled),
+`right_robot()` (a person lifting the robot) or removing that cable frees it; the brush re-arms
+once it has been clear of every cable for `JAM_REARM_S`.
 """
 
 from __future__ import annotations
