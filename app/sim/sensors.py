@@ -69,7 +69,8 @@ class FloorRanger:
     `mj_multiRay`; the robot's own geoms are in group 3 and so never seen. Flexes are invisible
     to `mj_ray`/`mj_multiRay`, so each cable is cast separately with `mj_rayFlex` (edges: its
     vertices are 0.1 m apart), but only for the rays whose segment up to the geom hit passes
-    through the cable's bounding box, which keeps a cable far away free. The nearest hit wins.
+    through the cable's bounding box, and not at all when the cable is out of the fan's reach
+    (one distance test). The nearest hit wins.
     Gaussian range noise comes from the generator given, which nothing else draws from.
     """
 
@@ -145,7 +146,7 @@ class FloorRanger:
         )
 
     def _half_edge(self, model: mujoco.MjModel, flex: int) -> float:
-        """Half the flex's longest edge, allowing it to stretch by half (cached per model)."""
+        """Half the flex's longest rest edge, stretched by half for margin (cached per model)."""
         if model is not self._edge_model:
             self._edge_model, self._half_edges = model, {}
         if flex not in self._half_edges:
