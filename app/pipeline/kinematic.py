@@ -4,18 +4,125 @@ The pipeline is developed and unit-tested against this body (no MuJoCo), and `be
 it to measure the approach angles the follower produces at doorways quickly. It integrates the
 commanded body velocity exactly, refuses moves whose disc would overlap an obstacle pixel
 (pressing the bumper), casts lidar rays through the map's pixel layer, and lets a test hold the
-robot in place (`held`) or tip it (`tilt`) to imitate a stuck or flipped robot.
+robot in place (`held`) or tip it (`tilt`, `pitch`) to imitate a stuck or flipped robot.
+
+The forward floor-ranging array is cast in 3-D against a synthetic floor: flat, the map's
+obstacle pixels standing as tall walls, plus the raised features a test lays on it (a straight
+threshold ridge, a cable polyline), with seeded range noise. Wheel drop, motor torques and the
+brush load are plain attributes a test sets.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
-from app.geometry import wrap_angle
+from app.geometry import ROBOT_RADIUS_M, wrap_angle
 from app.maps import GridMap
-from app.pipeline.robot_io import Contacts, ImuReading, LidarScan, Pose2D
+from app.pipeline.robot_io import (
+    BODY_ORIGIN_HEIGHT_M,
+    Contacts,
+    FloorScan,
+    ImuReading,
+    LidarScan,
+    MotorLoads,
+    Pose2D,
+)
+
+WALL_HEIGHT_M = 0.5
+"""How tall the fake's obstacle pixels stand for the floor array: taller than any ray starts."""
+
+FLOOR_MARCH_STEP_M = 0.002
+"""Step of the floor array's ray march, refined by bisection: fine enough not to step over a
+1 cm cable's crest on the shallowest ray."""
+
+
+@dataclass(frozen=True)
+class FloorArrayLayout:
+    """Where the forward floor-ranging array's rays start and land, in the body frame.
+
+    One emitter `emitter_height_m` up at the bumper (`emitter_x_m` ahead of the body origin)
+    fans its rays down onto the floor in lateral rows, `ahead_m` in front of the bumper, each
+    row `rays_per_row` rays evenly across `2 * half_width_m`. Rays are numbered row by row,
+    left to right, so consecutive indices within a row are lateral neighbours on the floor.
+    """
+
+    ahead_m: tuple[float, ...] = (0.05, 0.15, 0.25, 0.35)
+    rays_per_row: int = 8
+    half_width_m: float = ROBOT_RADIUS_M
+    emitter_x_m: float = ROBOT_RADIUS_M
+    emitter_height_m: float = 0.07
+    max_range_m: float = 1.0
+
+    def rays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Body-frame (origins, unit directions), each (N, 3)."""
+        lateral = np.linspace(self.half_width_m, -self.half_width_m, self.rays_per_row)
+        targets = np.array(
+            [
+                (self.emitter_x_m + ahead, y, -BODY_ORIGIN_HEIGHT_M)
+                for ahead in self.ahead_m
+                for y in lateral
+            ]
+        )
+        origin = np.array([self.emitter_x_m, 0.0, self.emitter_height_m])
+        origins = np.tile(origin, (len(targets), 1))
+        directions = targets - origins
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        return origins, directions
+
+
+RidgeProfile = Literal["triangle", "round"]
+
+
+@dataclass(frozen=True)
+class FloorRidge:
+    """A raised feature on the fake's floor: a polyline of world (x, y) points with a profile.
+
+    "triangle" is a threshold's ridge: `height_m` on the line, falling linearly to the floor
+    `base_m / 2` either side. "round" is a cable lying on the floor: a cylinder of diameter
+    `height_m` (its `base_m` is ignored).
+    """
+
+    points: np.ndarray
+    height_m: float
+    base_m: float = 0.06
+    profile: RidgeProfile = "triangle"
+
+    def __post_init__(self) -> None:
+        pts = np.asarray(self.points, dtype=float).reshape(-1, 2)
+        if len(pts) < 2:
+            raise ValueError("a floor ridge needs at least two points")
+        object.__setattr__(self, "points", pts)
+
+    @property
+    def half_width_m(self) -> float:
+        return self.height_m / 2 if self.profile == "round" else self.base_m / 2
+
+    def surface(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Height of the feature's top surface above the floor at world (x, y), 0 off it."""
+        d = _distance_to_polyline(x, y, self.points)
+        if self.profile == "round":
+            r = self.height_m / 2
+            inside = d < r
+            out = np.zeros_like(d)
+            out[inside] = r + np.sqrt(r * r - d[inside] ** 2)
+            return out
+        return self.height_m * np.clip(1.0 - d / self.half_width_m, 0.0, None)
+
+
+def _distance_to_polyline(x: np.ndarray, y: np.ndarray, points: np.ndarray) -> np.ndarray:
+    px, py = np.ravel(x), np.ravel(y)
+    best = np.full(px.shape, np.inf)
+    for (ax, ay), (bx, by) in zip(points[:-1], points[1:], strict=True):
+        ux, uy = bx - ax, by - ay
+        length2 = ux * ux + uy * uy
+        t = np.clip(((px - ax) * ux + (py - ay) * uy) / length2, 0.0, 1.0)
+        best = np.minimum(best, np.hypot(px - (ax + t * ux), py - (ay + t * uy)))
+    return best.reshape(np.shape(x))
 
 
 class KinematicRobot:
@@ -30,6 +137,9 @@ class KinematicRobot:
         wheel_base: float = 0.25,
         lidar_rays: int = 72,
         lidar_range: float = 4.0,
+        floor_layout: FloorArrayLayout | None = None,
+        floor_noise_m: float = 0.0,
+        seed: int = 0,
     ) -> None:
         self.grid = grid
         if pose is None:
@@ -53,6 +163,25 @@ class KinematicRobot:
         self.wheels_on_floor = (True, True)
         self.lidar_angles = np.linspace(-math.pi, math.pi, lidar_rays, endpoint=False)
         self.lidar_range = lidar_range
+        self.pitch = 0.0
+        """Pitch angle (rad, nose down positive) reported by the IMU, applied after the roll."""
+        self.floor_layout = floor_layout or FloorArrayLayout()
+        self._floor_origins, self._floor_directions = self.floor_layout.rays()
+        self.floor_noise_m = floor_noise_m
+        """Standard deviation of the floor array's range noise (m)."""
+        self.floor_period = 0.05
+        """The floor array samples at 20 Hz: a new sweep once the last is this old."""
+        self.floor_features: list[FloorRidge] = []
+        """Raised features on the floor (thresholds, cables) the floor array sees."""
+        self._floor_scan: FloorScan | None = None
+        self._rng = np.random.default_rng(seed)
+        self.wheels_dropped = (False, False)
+        """Wheel-drop switches (left, right). A held robot whose wheels both hang spins them:
+        its odometry runs while its pose stays (a high-centred robot)."""
+        self.wheel_torque_nm = (0.0, 0.0)
+        self.wheel_torque_limit_nm = 0.6
+        self.brush_load = 0.0
+        """The brush roll's load the motor controller reports (0 free, 1 at rated stall)."""
         self.bumps = 0
         """How many times the bumper was pressed."""
         self.commands = 0
@@ -74,11 +203,14 @@ class KinematicRobot:
         self._v, self._w = 0.0, 0.0
 
     def imu(self) -> ImuReading:
-        half = self.tilt / 2.0
+        # The roll about x, then the pitch about the rolled y axis: q = q_roll * q_pitch.
+        cr, sr = math.cos(self.tilt / 2.0), math.sin(self.tilt / 2.0)
+        cp, sp = math.cos(self.pitch / 2.0), math.sin(self.pitch / 2.0)
+        quat = (cr * cp, sr * cp, cr * sp, sr * sp)
         return ImuReading(
-            quat=(math.cos(half), math.sin(half), 0.0, 0.0),
+            quat=quat,
             gyro=(0.0, 0.0, self._w),
-            accel=(0.0, 0.0, 9.81 * math.cos(self.tilt)),
+            accel=(0.0, 0.0, 9.81 * math.cos(self.tilt) * math.cos(self.pitch)),
         )
 
     def lidar(self) -> LidarScan:
@@ -93,6 +225,24 @@ class KinematicRobot:
     def odometry(self) -> tuple[float, float]:
         return self._odom[0], self._odom[1]
 
+    def floor_scan(self) -> FloorScan:
+        """The latest sweep; a new one is cast once the last is `floor_period` old."""
+        last = self._floor_scan
+        if last is None or self._time - last.sim_time >= self.floor_period - 1e-9:
+            self._floor_scan = self._cast_floor()
+        assert self._floor_scan is not None
+        return self._floor_scan
+
+    def wheel_drop(self) -> tuple[bool, bool]:
+        return self.wheels_dropped
+
+    def motor_loads(self) -> MotorLoads:
+        return MotorLoads(
+            wheel_torque_nm=self.wheel_torque_nm,
+            wheel_torque_limit_nm=self.wheel_torque_limit_nm,
+            brush_load=self.brush_load,
+        )
+
     # -- stepping --------------------------------------------------------------------------
     @property
     def velocity(self) -> tuple[float, float]:
@@ -103,12 +253,31 @@ class KinematicRobot:
         """Teleport (tests, and a person putting the robot back)."""
         self._x, self._y, self._yaw = pose.x, pose.y, pose.yaw
 
+    def add_ridge(
+        self, start: Sequence[float], end: Sequence[float], height_m: float, base_m: float = 0.06
+    ) -> FloorRidge:
+        """Lay a straight triangular ridge (a door threshold) from `start` to `end` (world xy)."""
+        ridge = FloorRidge(np.array([start, end], dtype=float), height_m, base_m, "triangle")
+        self.floor_features.append(ridge)
+        return ridge
+
+    def add_cable(self, points: Sequence[Sequence[float]], height_m: float = 0.02) -> FloorRidge:
+        """Lay a round cable of diameter `height_m` along world (x, y) `points`."""
+        cable = FloorRidge(np.array(points, dtype=float), height_m, height_m, "round")
+        self.floor_features.append(cable)
+        return cable
+
     def advance(self, dt: float, substeps: int = 5) -> None:
         """Integrate the held velocity for `dt` seconds of sim time."""
         h = dt / substeps
         for _ in range(substeps):
             self._time += h
             if self.held:
+                if all(self.wheels_dropped):
+                    # Both wheels hang clear of the floor: they turn, the body stays.
+                    half = 0.5 * self._w * self.wheel_base * h
+                    self._odom[0] += self._v * h - half
+                    self._odom[1] += self._v * h + half
                 continue
             v, w = self._v, self._w
             yaw_mid = self._yaw + 0.5 * w * h
@@ -161,3 +330,70 @@ class KinematicRobot:
         first = blocked.argmax(axis=1)
         ranges = np.where(hit, dist[first], self.lidar_range)
         return ranges.astype(float)
+
+    def _floor_surface(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Top-surface height of the synthetic floor at world (x, y)."""
+        height = np.where(self._pixel_free(x, y), 0.0, WALL_HEIGHT_M)
+        for feature in self.floor_features:
+            near = _near_box(x, y, feature.points, feature.half_width_m)
+            if near.any():
+                height[near] = np.maximum(height[near], feature.surface(x[near], y[near]))
+        return height
+
+    def _body_to_world(self) -> np.ndarray:
+        """Rotation taking body-frame vectors to the world: yaw, then the IMU's roll and pitch."""
+        cy, sy = math.cos(self._yaw), math.sin(self._yaw)
+        cr, sr = math.cos(self.tilt), math.sin(self.tilt)
+        cp, sp = math.cos(self.pitch), math.sin(self.pitch)
+        yaw = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+        roll = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+        pitch = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+        return yaw @ roll @ pitch
+
+    def _cast_floor(self) -> FloorScan:
+        rot = self._body_to_world()
+        origins = self._floor_origins @ rot.T + np.array([self._x, self._y, BODY_ORIGIN_HEIGHT_M])
+        directions = self._floor_directions @ rot.T
+        max_range = self.floor_layout.max_range_m
+        # March each ray until it dips under the floor's surface, as far as the flat floor
+        # (nothing below it) or the array's range.
+        dz = directions[:, 2]
+        with np.errstate(divide="ignore"):
+            to_floor = np.where(dz < 0.0, -origins[:, 2] / dz, np.inf)
+        ends = np.clip(to_floor, 0.0, max_range)
+        steps = np.arange(0.0, float(ends.max()) + FLOOR_MARCH_STEP_M, FLOOR_MARCH_STEP_M)
+        t = np.minimum(steps[None, :], ends[:, None])
+        pts = origins[:, None, :] + t[:, :, None] * directions[:, None, :]
+        below = pts[..., 2] <= self._floor_surface(pts[..., 0], pts[..., 1]) + 1e-12
+        hit = below.any(axis=1)
+        first = below.argmax(axis=1)
+        ranges = np.where(np.isfinite(to_floor) & (to_floor <= max_range), to_floor, max_range)
+        rows = np.flatnonzero(hit)
+        if rows.size:
+            hi = t[rows, first[rows]]
+            lo = t[rows, np.maximum(first[rows] - 1, 0)]
+            for _ in range(10):
+                mid = 0.5 * (lo + hi)
+                p = origins[rows] + mid[:, None] * directions[rows]
+                inside = p[:, 2] <= self._floor_surface(p[:, 0], p[:, 1])
+                hi = np.where(inside, mid, hi)
+                lo = np.where(inside, lo, mid)
+            ranges[rows] = hi
+        measured = ranges < max_range
+        if self.floor_noise_m > 0.0:
+            noise = self._rng.normal(0.0, self.floor_noise_m, ranges.shape)
+            ranges = np.where(measured, np.maximum(ranges + noise, 0.0), ranges)
+        return FloorScan(
+            origins=self._floor_origins.copy(),
+            directions=self._floor_directions.copy(),
+            ranges=ranges.astype(float),
+            max_range=max_range,
+            sim_time=self._time,
+        )
+
+
+def _near_box(x: np.ndarray, y: np.ndarray, points: np.ndarray, margin: float) -> np.ndarray:
+    """Points inside the polyline's bounding box grown by `margin` (skips far ones cheaply)."""
+    lo = points.min(axis=0) - margin
+    hi = points.max(axis=0) + margin
+    return (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])

@@ -50,6 +50,15 @@ class Contacts:
     wheels_on_floor: tuple[bool, bool]
 
 
+BODY_ORIGIN_HEIGHT_M = 0.0
+"""Height of the body frame's origin above the floor when the robot stands on flat floor.
+
+The vacuum model puts the origin on the floor under the wheel axle's midpoint (app/sim/robot.py)
+and the kinematic robot does the same, so a `FloorScan`'s body-frame rays turn into floor
+heights without knowing the suspension's state; a body with another origin says so here.
+"""
+
+
 @dataclass(frozen=True)
 class FloorScan:
     """One sweep of the forward, downward-looking ranging array (a line-laser obstacle sensor).

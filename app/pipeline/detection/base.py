@@ -15,7 +15,7 @@ from enum import StrEnum
 from typing import Any, Protocol
 
 from app.maps import Cell, GridMap
-from app.pipeline.robot_io import Contacts, ImuReading, Pose2D, RobotIO
+from app.pipeline.robot_io import Contacts, FloorScan, ImuReading, MotorLoads, Pose2D, RobotIO
 
 
 class Cause(StrEnum):
@@ -26,7 +26,11 @@ class Cause(StrEnum):
     CABLE = "cable"
     """A loose cable on the floor that the brush roll can draw in."""
     WHEELS_OFF_GROUND = "wheels_off_ground"
-    """The robot is tipped or flipped: tilt above the limit or no wheel on the floor."""
+    """The robot is tipped or flipped: tilt above the limit, or no wheel on the floor while
+    tilted."""
+    HIGH_CENTRED = "high_centred"
+    """The robot is stranded upright on its belly (on a threshold met at a shallow angle): both
+    drive wheels hang, and it makes no progress while they drive. Not a flip."""
     SHEAR_CLIFF = "shear_cliff"
     """A drop in the floor (stairs, a sunken room) ahead of the robot."""
     SMALL_SURFACE_CHANGE = "small_surface_change"
@@ -87,7 +91,8 @@ class Observation:
 
     `planned_cells` are the next cells the executor will drive to, nearest first (the targets
     of the coming MOVE instructions or the cells of the current GO_TO path); the robot's own
-    cell is not included.
+    cell is not included. The body readings (`floor_scan`, `wheel_drop`, `motor_loads`,
+    `odometry`) are None unless the observation was read with `sensing=True`.
     """
 
     tick: int
@@ -97,6 +102,11 @@ class Observation:
     contacts: Contacts
     cell: Cell
     planned_cells: tuple[Cell, ...] = ()
+    floor_scan: FloorScan | None = None
+    wheel_drop: tuple[bool, bool] | None = None
+    motor_loads: MotorLoads | None = None
+    odometry: tuple[float, float] | None = None
+    """Accumulated wheel travel (left, right), metres, from the encoders."""
 
     @classmethod
     def read(
@@ -106,8 +116,14 @@ class Observation:
         *,
         tick: int,
         planned_cells: Sequence[Cell] = (),
+        sensing: bool = False,
     ) -> Observation:
-        """Read one observation from a robot (the runtime calls this once per control tick)."""
+        """Read one observation from a robot (the runtime calls this once per control tick).
+
+        With `sensing` it also reads the floor array, the wheel-drop switches, the motor loads
+        and the odometry, which the sensor detectors need; off, those stay None (the oracle
+        detectors do without, and the floor array's cast is not free).
+        """
         pose = robot.pose()
         return cls(
             tick=tick,
@@ -117,6 +133,10 @@ class Observation:
             contacts=robot.contacts(),
             cell=grid.world_to_cell(pose.x, pose.y),
             planned_cells=tuple((int(r), int(c)) for r, c in planned_cells),
+            floor_scan=robot.floor_scan() if sensing else None,
+            wheel_drop=robot.wheel_drop() if sensing else None,
+            motor_loads=robot.motor_loads() if sensing else None,
+            odometry=robot.odometry() if sensing else None,
         )
 
 
