@@ -1,0 +1,455 @@
+"""Ridge sensing: raised lines on the floor ahead, tracked over sweeps and judged once.
+
+A door threshold and a cable both read, to the forward floor array, as a thin ridge between
+about 1 and 3 cm high. `RidgeSensor` finds them: in each sweep the trusted points (see
+`FloorProfile`) raised into the ridge band on at least two neighbouring rays; a ridge counts once
+such points are seen on consecutive sweeps at the same place in the world (noise does not stay
+put, a ridge does). The sweeps of one ridge form a `RidgeTrack`. When a track first has enough
+consecutive sweeps it is judged, once: a straight line lying across a doorway of the robot's own
+map is a threshold, anything else (kinked, off the door's line, away from doors) a cable. The
+threshold and cable detectors share one sensor, so one ridge is never both.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+
+from app.geometry import ROBOT_RADIUS_M
+from app.maps import Cell, Doorway, GridMap, find_doorways
+from app.pipeline.detection.base import Observation
+from app.pipeline.detection.floor import FloorProfile, WallProximity
+from app.pipeline.robot_io import BODY_ORIGIN_HEIGHT_M, Pose2D
+
+RAISED_MIN_M = 0.008
+"""A point counts as raised above this height. The landed sim's floor reads 0 and its dock
+decal 1 mm (DESIGN.md section 4); 8 mm leaves room for range noise on the steepest rays."""
+
+RAISED_MAX_M = 0.030
+"""...and at or below this one: the sim's threshold reads 20 mm and its cable 19.5 mm at the
+peak (DESIGN.md section 4); taller hits are furniture or walls, not something to drive over."""
+
+MIN_NEIGHBOUR_RAYS = 2
+"""Raised points must lie on at least this many neighbouring rays of one sweep (the rule that
+gave no false alarm on the landed sim)."""
+
+MIN_SWEEPS = 2
+"""...on at least this many consecutive sweeps, at the same place, before a ridge is confirmed
+(the same rule)."""
+
+JUDGE_LENGTH_M = 0.15
+"""A confirmed ridge is judged once its points span this far along their line: met head on,
+the array sees a ridge across its whole width in one sweep; met at 45 degrees, only a couple of
+rays per row see it at a time, and the line's direction needs a longer baseline than that..."""
+
+JUDGE_BY_M = 0.12
+"""...or once the ridge's nearest point is this close ahead of the bumper, whatever has been
+seen: a threshold's recovery and a cable's must start before the robot is on it."""
+
+TRACK_MATCH_M = 0.05
+"""A sweep's raised points continue a track when one lies this close to the track's points: at
+cruise (0.3 m/s, 20 Hz) a ray's hit on a ridge moves 1.5 cm per sweep."""
+
+TRACK_FORGET_S = 3.0
+"""A track not seen for this long is over: the ridge has left the array's view. Longer than a
+ridge takes to pass from the far row of rays to the near one at caution speed, so one approach
+is one track."""
+
+LINE_RMS_MAX_M = 0.012
+"""A track is a straight line when its points' RMS distance from the fitted line is at most this
+(the rays hit a ridge's near flank, a band about 2 cm wide)..."""
+
+LINE_MAX_DEV_M = 0.040
+"""...and no point lies farther than this from it (a kinked cable bends away by more)."""
+
+LINE_MIN_POINTS = 4
+"""Fewer points than this do not make a line."""
+
+LINE_MAX_BEND_RAD = math.radians(25.0)
+"""...and its two halves bend by at most this (a cable whose legs meet at less than this passes
+for straight). Chosen on the kinematic fake, above what range noise bends a threshold's halves
+by; to be calibrated on the simulator."""
+
+BEND_MIN_POINTS = 3
+"""Each half of a line needs this many points for its bend to be measured..."""
+
+BEND_MIN_HALF_M = 0.07
+"""...and to span this far along it: shorter halves' directions are lost in the ridge's own
+width and the range noise."""
+
+DOOR_POINT_SHARE = 0.6
+"""A line lies in a doorway when at least this share of its points lie in the doorway's
+opening (between the jambs, within `DOOR_BAND_MARGIN_M` of the wall's thickness)..."""
+
+DOOR_BAND_MARGIN_M = 0.02
+"""How far outside the wall's thickness a threshold's sensed points may lie: a threshold sits
+under the door leaf, in the wall's line, and the rays hit its near flank up to 3 cm out (the
+sim's is 6 cm wide at the base); a cable on a doorway's far side lies beyond."""
+
+DOOR_ANGLE_TOL_RAD = math.radians(25.0)
+"""...and it runs along the doorway's wall within this angle (a threshold lies jamb to jamb)."""
+
+
+@dataclass(frozen=True)
+class DoorOpening:
+    """Where a doorway's opening lies in the world: between its jambs, across the wall's
+    thickness, measured in the map's pixel layer."""
+
+    doorway: Doorway
+    centre: tuple[float, float]
+    along: tuple[float, float]
+    """Unit vector along the wall (jamb to jamb)."""
+    half_length_m: float
+    half_thickness_m: float
+
+    @property
+    def yaw(self) -> float:
+        return math.atan2(self.along[1], self.along[0])
+
+    def holds(self, xy: np.ndarray, margin_m: float = DOOR_BAND_MARGIN_M) -> np.ndarray:
+        """bool (M,): the world points lie in the opening, grown by `margin_m` across it."""
+        rel = np.asarray(xy, dtype=float).reshape(-1, 2) - np.array(self.centre)
+        ux, uy = self.along
+        along = rel @ np.array([ux, uy])
+        across = rel @ np.array([-uy, ux])
+        return (np.abs(along) <= self.half_length_m) & (
+            np.abs(across) <= self.half_thickness_m + margin_m
+        )
+
+    @classmethod
+    def of(cls, grid: GridMap, door: Doorway) -> DoorOpening:
+        """The opening of `door`: where the free run through its middle is narrowest (the
+        wall's thickness), from the cell before the door to the cell after it."""
+        n, res = grid.tile_px, grid.resolution
+        rows = [r for r, _ in door.cells]
+        cols = [c for _, c in door.cells]
+        vertical = door.passage == "vertical"
+        # Work in (across, along) pixel indices: rows and columns for a vertical passage (the
+        # wall runs left-right), transposed for a horizontal one.
+        free = grid.pixel_free if vertical else grid.pixel_free.T
+        across_cells, along_cells = (rows, cols) if vertical else (cols, rows)
+        lo_a = max((min(across_cells) - 1) * n, 0)
+        hi_a = min((max(across_cells) + 2) * n, free.shape[0])
+        middle = (min(along_cells) * n + (max(along_cells) + 1) * n) // 2
+        runs: list[tuple[int, int, int]] = []
+        for a in range(lo_a, hi_a):
+            line = free[a]
+            if not line[middle]:
+                continue
+            walls_before = np.flatnonzero(~line[:middle])
+            walls_after = np.flatnonzero(~line[middle:])
+            start = int(walls_before[-1]) + 1 if walls_before.size else 0
+            stop = middle + int(walls_after[0]) if walls_after.size else len(line)
+            runs.append((a, start, stop))
+        if not runs:
+            raise ValueError(f"doorway {door.cells} has no opening in the pixel layer")
+        narrowest = min(stop - start for _, start, stop in runs)
+        band = [(a, start, stop) for a, start, stop in runs if stop - start == narrowest]
+        a0, a1 = band[0][0], band[-1][0] + 1
+        start, stop = band[len(band) // 2][1:]
+        along_mid, across_mid = (start + stop) / 2 * res, (a0 + a1) / 2 * res
+        ox, oy = grid.origin
+        top = oy + grid.image_height_px * res
+        if vertical:
+            centre, along = (ox + along_mid, top - across_mid), (1.0, 0.0)
+        else:
+            centre, along = (ox + across_mid, top - along_mid), (0.0, 1.0)
+        return cls(
+            doorway=door,
+            centre=centre,
+            along=along,
+            half_length_m=(stop - start) * res / 2,
+            half_thickness_m=(a1 - a0) * res / 2,
+        )
+
+
+class RidgeVerdict(StrEnum):
+    """What a judged ridge is."""
+
+    THRESHOLD = "threshold"
+    """A straight line across a doorway of the robot's map."""
+    CABLE = "cable"
+    """A thin ridge that is not a straight line across a doorway."""
+
+
+@dataclass(frozen=True)
+class RidgeLine:
+    """A straight-line fit to a ridge's points in the world (x, y)."""
+
+    centre: tuple[float, float]
+    direction: tuple[float, float]
+    """Unit vector along the line."""
+    length_m: float
+    """Extent of the points along the line."""
+    rms_m: float
+    max_dev_m: float
+    bend_rad: float = 0.0
+    """Angle between lines fitted to the points' two halves along the line (0 when either half
+    has too few points): a kink shows here long before it shows in the residuals."""
+
+    @property
+    def yaw(self) -> float:
+        return math.atan2(self.direction[1], self.direction[0])
+
+    def straight(self) -> bool:
+        return (
+            self.rms_m <= LINE_RMS_MAX_M
+            and self.max_dev_m <= LINE_MAX_DEV_M
+            and self.bend_rad <= LINE_MAX_BEND_RAD
+        )
+
+    @classmethod
+    def fit(cls, xy: np.ndarray) -> RidgeLine:
+        centre = xy.mean(axis=0)
+        rel = xy - centre
+        # The principal axis of the points (total least squares, not y on x).
+        _, _, vt = np.linalg.svd(rel, full_matrices=False)
+        u = vt[0]
+        normal = np.array([-u[1], u[0]])
+        along = rel @ u
+        across = rel @ normal
+        middle = float(np.median(along))
+        halves = [xy[along < middle], xy[along >= middle]]
+        bend = 0.0
+        if (
+            all(len(h) >= BEND_MIN_POINTS for h in halves)
+            and min(middle - along.min(), along.max() - middle) >= BEND_MIN_HALF_M
+        ):
+            a, b = (_principal_axis(h) for h in halves)
+            bend = math.acos(min(1.0, abs(float(a @ b))))
+        return cls(
+            centre=(float(centre[0]), float(centre[1])),
+            direction=(float(u[0]), float(u[1])),
+            length_m=float(along.max() - along.min()),
+            rms_m=float(np.sqrt(np.mean(across**2))),
+            max_dev_m=float(np.abs(across).max()),
+            bend_rad=bend,
+        )
+
+    def to_dict(self) -> dict[str, float]:
+        return {
+            "x": round(self.centre[0], 4),
+            "y": round(self.centre[1], 4),
+            "yaw_deg": round(math.degrees(self.yaw), 1),
+            "length_m": round(self.length_m, 3),
+            "rms_m": round(self.rms_m, 4),
+            "max_dev_m": round(self.max_dev_m, 4),
+            "bend_deg": round(math.degrees(self.bend_rad), 1),
+        }
+
+
+@dataclass
+class RidgeTrack:
+    """One ridge as seen over consecutive sweeps."""
+
+    track_id: int
+    first_seen: float
+    last_seen: float
+    sweeps: list[np.ndarray] = field(default_factory=list)
+    """Per counting sweep, the (k, 3) world points raised on neighbouring rays."""
+    run: int = 0
+    """Consecutive counting sweeps up to the latest."""
+    confirmed: bool = False
+    """It has had `MIN_SWEEPS` consecutive counting sweeps."""
+    verdict: RidgeVerdict | None = None
+    line: RidgeLine | None = None
+    doorway: Doorway | None = None
+
+    @property
+    def points(self) -> np.ndarray:
+        return np.concatenate(self.sweeps) if self.sweeps else np.zeros((0, 3))
+
+
+class RidgeSensor:
+    """Finds, tracks and judges ridges in the floor array's sweeps (shared by two detectors).
+
+    `update(obs)` reads each new sweep once (several detectors call it on the same tick) and
+    returns the live tracks, judged or not, oldest first. A sweep's raised groups join the
+    live track they lie on, or each start one; a track not seen for `TRACK_FORGET_S` is over,
+    so meeting the same ridge again later is a new track.
+
+    Args:
+        grid: the robot's own map: its walls are not trusted (`WallProximity`), its doorways
+            are where a straight ridge is a threshold.
+        body_height_m: the body origin's nominal height above the floor.
+    """
+
+    def __init__(self, grid: GridMap, *, body_height_m: float = BODY_ORIGIN_HEIGHT_M) -> None:
+        self.grid = grid
+        self.openings = [DoorOpening.of(grid, door) for door in find_doorways(grid)]
+        self.walls = WallProximity(grid)
+        self.body_height_m = body_height_m
+        self.tracks: list[RidgeTrack] = []
+        self._next_id = 1
+        self._last_sweep: float | None = None
+
+    def reset(self) -> None:
+        self.tracks = []
+        self._last_sweep = None
+
+    def update(self, obs: Observation) -> list[RidgeTrack]:
+        """Read the observation's sweep (once) and return the live tracks.
+
+        Raises ValueError when the observation has no floor scan (read without `sensing`).
+        """
+        scan = obs.floor_scan
+        if scan is None:
+            raise ValueError(
+                "the ridge detectors need the floor array: read the observation with "
+                "Observation.read(..., sensing=True)"
+            )
+        if self._last_sweep is not None and scan.sim_time <= self._last_sweep:
+            return self.tracks
+        previous = self._last_sweep
+        now = self._last_sweep = scan.sim_time
+        profile = FloorProfile.read(
+            scan, obs.pose, obs.imu.quat, self.walls, body_height_m=self.body_height_m
+        )
+        self.tracks = [t for t in self.tracks if now - t.last_seen <= TRACK_FORGET_S]
+        joined: dict[int, list[np.ndarray]] = {}
+        for group in self.raised_groups(profile):
+            track = next(
+                (
+                    t
+                    for t in self.tracks
+                    if _min_distance(group[:, :2], t.points[:, :2]) <= TRACK_MATCH_M
+                ),
+                None,
+            )
+            if track is None:
+                track = RidgeTrack(self._next_id, now, now)
+                self._next_id += 1
+                self.tracks.append(track)
+            joined.setdefault(track.track_id, []).append(group)
+        for track in self.tracks:
+            groups = joined.get(track.track_id)
+            if not groups:
+                track.run = 0
+                continue
+            consecutive = track.run > 0 and previous is not None and track.last_seen == previous
+            track.run = track.run + 1 if consecutive else 1
+            track.last_seen = now
+            track.sweeps.append(np.concatenate(groups))
+            track.confirmed = track.confirmed or track.run >= MIN_SWEEPS
+            if track.verdict is None and track.confirmed and self._ready(track, obs):
+                self._judge(track)
+        return self.tracks
+
+    @staticmethod
+    def _ready(track: RidgeTrack, obs: Observation) -> bool:
+        pts = track.points[:, :2]
+        if len(pts) >= LINE_MIN_POINTS and RidgeLine.fit(pts).length_m >= JUDGE_LENGTH_M:
+            return True
+        return bool(distance_ahead(obs.pose, pts).min() <= JUDGE_BY_M)
+
+    @staticmethod
+    def raised_groups(profile: FloorProfile) -> list[np.ndarray]:
+        """The sweep's runs of trusted raised points on neighbouring rays, each (k, 3) with
+        k >= `MIN_NEIGHBOUR_RAYS`."""
+        z = profile.points[:, 2]
+        with np.errstate(invalid="ignore"):
+            raised = profile.usable & (z > RAISED_MIN_M) & (z <= RAISED_MAX_M)
+        groups: list[list[int]] = []
+        for i, j in profile.neighbours:
+            if not (raised[i] and raised[j]):
+                continue
+            if groups and groups[-1][-1] == i:
+                groups[-1].append(int(j))
+            else:
+                groups.append([int(i), int(j)])
+        return [profile.points[g] for g in groups if len(g) >= MIN_NEIGHBOUR_RAYS]
+
+    def _judge(self, track: RidgeTrack) -> None:
+        pts = track.points
+        if len(pts) >= LINE_MIN_POINTS:
+            track.line = RidgeLine.fit(pts[:, :2])
+        door = self._doorway_of_line(track.line, pts) if track.line is not None else None
+        if door is not None and track.line is not None and track.line.straight():
+            track.verdict = RidgeVerdict.THRESHOLD
+            track.doorway = door
+        else:
+            track.verdict = RidgeVerdict.CABLE
+
+    def _doorway_of_line(self, line: RidgeLine, pts: np.ndarray) -> Doorway | None:
+        for opening in self.openings:
+            inside = opening.holds(pts[:, :2])
+            if inside.mean() < DOOR_POINT_SHARE:
+                continue
+            if _line_angle(line.yaw, opening.yaw) <= DOOR_ANGLE_TOL_RAD:
+                return opening.doorway
+        return None
+
+    def cells_of(self, pts: np.ndarray) -> tuple[Cell, ...]:
+        """The in-bounds map cells the points fall in, sorted."""
+        cells = {self.grid.world_to_cell(float(x), float(y)) for x, y in pts[:, :2]}
+        return tuple(sorted(c for c in cells if self.grid.in_bounds(c)))
+
+
+class FiredTracks:
+    """Which judged tracks a detector has reported: each once, as long as it is live."""
+
+    def __init__(self) -> None:
+        self._ids: set[int] = set()
+
+    def first_new(self, tracks: list[RidgeTrack], verdict: RidgeVerdict) -> RidgeTrack | None:
+        """The oldest live track judged `verdict` not reported yet, now marked reported."""
+        self._ids &= {t.track_id for t in tracks}
+        for track in tracks:
+            if track.verdict is verdict and track.track_id not in self._ids:
+                self._ids.add(track.track_id)
+                return track
+        return None
+
+
+def distance_ahead(pose: Pose2D, xy: np.ndarray) -> np.ndarray:
+    """How far ahead of the bumper each world point lies, along the robot's heading."""
+    heading = np.array([math.cos(pose.yaw), math.sin(pose.yaw)])
+    return (xy - np.array([pose.x, pose.y])) @ heading - ROBOT_RADIUS_M
+
+
+def ridge_evidence(track: RidgeTrack, obs: Observation) -> dict[str, object]:
+    """What the array saw of a judged ridge: its line, heights, how far ahead, for how long."""
+    pts = track.points
+    evidence: dict[str, object] = {
+        "rule": "floor_ridge",
+        "verdict": track.verdict.value if track.verdict is not None else None,
+        "height_max_m": round(float(pts[:, 2].max()), 4),
+        "height_median_m": round(float(np.median(pts[:, 2])), 4),
+        "distance_ahead_m": round(float(distance_ahead(obs.pose, pts[:, :2]).min()), 3),
+        "sweeps": len(track.sweeps),
+        "points": len(pts),
+        "seen_for_s": round(track.last_seen - track.first_seen, 3),
+    }
+    line = track.line
+    if line is not None:
+        evidence["line"] = line.to_dict()
+        # Perpendicular distance from the body centre to the line, and the angle the heading
+        # makes with it (90 = square on): what decides whether the robot would strand.
+        cx, cy = line.centre
+        ux, uy = line.direction
+        evidence["line_distance_m"] = round(
+            abs((obs.pose.x - cx) * -uy + (obs.pose.y - cy) * ux), 3
+        )
+        angle = abs((obs.pose.yaw - line.yaw) % math.pi)
+        evidence["approach_deg"] = round(math.degrees(min(angle, math.pi - angle)), 1)
+    return evidence
+
+
+def _principal_axis(xy: np.ndarray) -> np.ndarray:
+    _, _, vt = np.linalg.svd(xy - xy.mean(axis=0), full_matrices=False)
+    return vt[0]
+
+
+def _line_angle(a: float, b: float) -> float:
+    """Angle between two undirected lines of yaw a and b, in [0, pi/2]."""
+    d = abs((a - b) % math.pi)
+    return min(d, math.pi - d)
+
+
+def _min_distance(a: np.ndarray, b: np.ndarray) -> float:
+    if len(a) == 0 or len(b) == 0:
+        return math.inf
+    return float(np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(axis=2)).min())
