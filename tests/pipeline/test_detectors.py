@@ -56,10 +56,12 @@ def test_wheels_off_ground_fires_once_per_flip():
 
 def test_all_wheels_off_needs_to_last():
     d = WheelsOffGroundDetector(contact_loss_s=0.2)
-    # One tick airborne over a bump is not a flip.
-    assert d.detect(obs(0, wheels=(False, False))) is None
-    assert d.detect(obs(1, wheels=(True, False))) is None
-    fired = [d.detect(obs(t, wheels=(False, False))) for t in range(2, 10)]
+    # Tipping (past the upright bound, inside the tilt limit); one tick airborne over a bump is
+    # not a flip.
+    tipped = 0.3
+    assert d.detect(obs(0, tilt=tipped, wheels=(False, False))) is None
+    assert d.detect(obs(1, tilt=tipped, wheels=(True, False))) is None
+    fired = [d.detect(obs(t, tilt=tipped, wheels=(False, False))) for t in range(2, 10)]
     hits = [f for f in fired if f is not None]
     assert len(hits) == 1
     assert hits[0].evidence["rule"] == "wheel_contact"
@@ -107,7 +109,7 @@ def test_oracle_set_anomalies_keeps_state_and_resolve_stops_watching():
 
 
 def test_bank_injections_enter_where_detector_output_does():
-    bank = build_detectors([DOOR])
+    bank = build_detectors(anomalies=[DOOR])
     assert set(bank.detectors) == {Cause.WHEELS_OFF_GROUND, Cause.DOORWAY_BOUNDARY, Cause.CABLE}
     bank.inject("cable", [(2, 2)], anomaly_id="x")
     out = bank.run(obs(12, cell=(1, 1), tilt=1.0))
