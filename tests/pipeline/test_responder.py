@@ -244,7 +244,7 @@ def run_headless(grid, anomalies, *, replan, flip_at=None, max_ticks=20000, watc
     `watch(executor, controller, robot)` is called after every step.
     """
     robot = KinematicRobot(grid)
-    bank = build_detectors(anomalies)
+    bank = build_detectors(anomalies=anomalies)
     holder: dict[str, RecoveryController] = {}
     plan_route, path_to = planners_avoiding(grid, lambda: holder["ctl"].keep_clear_cells())
     ex = Executor(robot, grid, plan_route, path_to, trees=all_trees())
@@ -411,7 +411,7 @@ def test_acknowledging_a_cable_intervention_settles_the_cable():
     ex = FakeExecutor()
     cable = InjectedAnomaly("c", Cause.CABLE, {(2, 2), (2, 3)})
     door = InjectedAnomaly("d", Cause.DOORWAY_BOUNDARY, {(5, 4), (5, 5)})
-    bank = build_detectors([cable, door])
+    bank = build_detectors(anomalies=[cable, door])
     ctl = RecoveryController(FMEA, {}, ex, grid, detectors=bank)  # no responders at all
     hit = Detection(Cause.CABLE, ((2, 2), (2, 3)), {}, 0.0, tick=1, anomaly_id="c")
     ctl.tick(observe(1), [hit])
@@ -432,7 +432,7 @@ def start_cable_recovery():
     )
     ex = FakeExecutor()
     cable = InjectedAnomaly("c", Cause.CABLE, {(4, c) for c in range(2, 7)})
-    bank = build_detectors([cable])
+    bank = build_detectors(anomalies=[cable])
     ctl = RecoveryController(FMEA, default_responders(), ex, grid, detectors=bank)
     hit = Detection(
         Cause.CABLE, tuple(sorted(cable.cells)), {}, 0.0, tick=1, robot_cell=(2, 4), anomaly_id="c"

@@ -1,32 +1,40 @@
-"""The detector bank: the registry of detectors per cause, run each tick, plus injections.
+"""The detector bank: the registry of detectors per detection mode, run each tick, plus injections.
 
 `DetectorBank` is the detection node. It also carries the fake-detection publisher: a detection
 handed to `DetectorBank.inject` comes out of the next `run` exactly where a detector's output
 does, so the responder cannot tell the two apart except by `Detection.source`.
-`DETECTOR_FACTORIES` is the registry, an explicit dict from cause to how its detector is built.
+`DETECTOR_REGISTRY` is the registry, an explicit dict from detection mode to the named
+detectors of that mode and how each is built: "oracle" (the dissertation's fake detection, told
+the scenario's anomalies) or "detectors" (sensor detectors only, reading the robot).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
-from app.maps import Cell
+from app.maps import Cell, GridMap
 from app.pipeline.detection.base import Cause, Detection, DetectionSource, Detector, Observation
+from app.pipeline.detection.cable import BrushLoadDetector, CableDetector
 from app.pipeline.detection.oracle import InjectedAnomaly, OracleDetector
+from app.pipeline.detection.ridges import RidgeSensor
+from app.pipeline.detection.stranding import HighCentredDetector
+from app.pipeline.detection.threshold import ThresholdDetector
 from app.pipeline.detection.wheels import WheelsOffGroundDetector
 
 
 class DetectorBank:
     """The detection node: runs every detector of the registry each tick, plus injections.
 
+    `detectors` maps a name to each detector (in oracle mode the names are the causes, one
+    detector each; the sensor detectors have their own names, two of them watch cables).
     `run` returns injected detections first (stamped with this tick, sim time and robot cell),
     then the detectors' output in registry order.
     """
 
-    def __init__(self, detectors: Mapping[Cause, Detector]) -> None:
-        self.detectors: dict[Cause, Detector] = dict(detectors)
+    def __init__(self, detectors: Mapping[str, Detector]) -> None:
+        self.detectors: dict[str, Detector] = dict(detectors)
         self._injected: list[Detection] = []
 
     def inject(
@@ -69,10 +77,12 @@ class DetectorBank:
                 out.append(detection)
         return out
 
-    def oracle(self, cause: Cause) -> OracleDetector | None:
+    def oracle(self, cause: Cause | str) -> OracleDetector | None:
         """The registry's oracle for `cause`, if that cause is watched by one."""
-        detector = self.detectors.get(cause)
-        return detector if isinstance(detector, OracleDetector) else None
+        for detector in self.detectors.values():
+            if isinstance(detector, OracleDetector) and detector.cause == cause:
+                return detector
+        return None
 
     def reset(self) -> None:
         self._injected.clear()
@@ -80,17 +90,68 @@ class DetectorBank:
             detector.reset()
 
 
-DetectorFactory = Callable[[Sequence[InjectedAnomaly]], Detector]
+@dataclass
+class DetectorContext:
+    """What a detector of the registry is built from: the scenario's injected anomalies (the
+    oracles' feed) and the robot's own map (the sensor detectors' walls and doorways)."""
 
-DETECTOR_FACTORIES: dict[Cause, DetectorFactory] = {
-    Cause.WHEELS_OFF_GROUND: lambda anomalies: WheelsOffGroundDetector(),
-    Cause.DOORWAY_BOUNDARY: lambda anomalies: OracleDetector(Cause.DOORWAY_BOUNDARY, anomalies),
-    Cause.CABLE: lambda anomalies: OracleDetector(Cause.CABLE, anomalies),
+    anomalies: Sequence[InjectedAnomaly] = ()
+    grid: GridMap | None = None
+    _ridges: RidgeSensor | None = field(default=None, init=False, repr=False)
+
+    def map(self) -> GridMap:
+        if self.grid is None:
+            raise ValueError("the sensor detectors need the robot's map: build_detectors(grid=...)")
+        return self.grid
+
+    def ridges(self) -> RidgeSensor:
+        """One ridge sensor for the bank: the threshold and cable detectors judge each ridge
+        together, so it is one or the other, never both."""
+        if self._ridges is None:
+            self._ridges = RidgeSensor(self.map())
+        return self._ridges
+
+
+DetectorFactory = Callable[[DetectorContext], Detector]
+
+DETECTOR_REGISTRY: dict[str, dict[str, DetectorFactory]] = {
+    "oracle": {
+        # Without a high-centred detector in this mode, a lift still counts at any tilt, as it
+        # always has: a robot stranded on a threshold is handed to the person.
+        Cause.WHEELS_OFF_GROUND: lambda ctx: WheelsOffGroundDetector(lifted_min_tilt=None),
+        Cause.DOORWAY_BOUNDARY: lambda ctx: OracleDetector(Cause.DOORWAY_BOUNDARY, ctx.anomalies),
+        Cause.CABLE: lambda ctx: OracleDetector(Cause.CABLE, ctx.anomalies),
+    },
+    "detectors": {
+        "wheels_off_ground": lambda ctx: WheelsOffGroundDetector(),
+        "threshold": lambda ctx: ThresholdDetector(ctx.ridges()),
+        "cable": lambda ctx: CableDetector(ctx.ridges()),
+        "brush_load": lambda ctx: BrushLoadDetector(ctx.map()),
+        "high_centred": lambda ctx: HighCentredDetector(),
+    },
 }
-"""The registry: cause -> how to build its detector from the scenario's injected anomalies.
-Causes without an entry (shear_cliff, ...) have no detector yet; they can still be injected."""
+"""The registry: detection mode -> detector name -> how to build it. Causes without a detector
+in a mode (shear_cliff, ...) can still be injected."""
 
 
-def build_detectors(anomalies: Sequence[InjectedAnomaly] = ()) -> DetectorBank:
-    """A bank with one detector per registered cause, the oracles told about `anomalies`."""
-    return DetectorBank({cause: make(anomalies) for cause, make in DETECTOR_FACTORIES.items()})
+def build_detectors(
+    mode: str = "oracle",
+    anomalies: Sequence[InjectedAnomaly] = (),
+    *,
+    grid: GridMap | None = None,
+) -> DetectorBank:
+    """A bank with the registry's detectors of `mode`.
+
+    Args:
+        mode: "oracle" (the oracles, told about `anomalies`, and wheels-off-ground) or
+            "detectors" (the sensor detectors; observations must be read with `sensing=True`).
+        anomalies: the scenario's injected anomalies, for the oracles.
+        grid: the robot's map; the sensor detectors need it.
+
+    Raises ValueError for an unknown mode, or "detectors" without a grid.
+    """
+    factories = DETECTOR_REGISTRY.get(mode)
+    if factories is None:
+        raise ValueError(f"unknown detection mode {mode!r} (known: {', '.join(DETECTOR_REGISTRY)})")
+    ctx = DetectorContext(anomalies, grid)
+    return DetectorBank({name: make(ctx) for name, make in factories.items()})
