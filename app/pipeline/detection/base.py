@@ -58,9 +58,9 @@ class Detection:
 
     `cells` are the anomaly's cells when the detector knows them (the oracle and injected
     detections, a sensed threshold's doorway, the cells a sensed cable or a caught brush lies
-    in, a stranded robot's own cell; empty for the wheels detector). `robot_cell` is where the robot was when it was
-    detected (the cable recovery returns there). `tick` is the control tick it entered the
-    pipeline on, so the responder can report its latency in ticks.
+    in, a stranded robot's own cell; empty for the wheels detector). `robot_cell` is where the
+    robot was when it was detected (the cable recovery returns there). `tick` is the control
+    tick it entered the pipeline on, so the responder can report its latency in ticks.
     """
 
     cause: Cause
