@@ -15,7 +15,7 @@ import pytest
 
 from app.anomalies.doorway import threshold_strip
 from app.geometry import ROBOT_RADIUS_M
-from app.maps import Doorway, cells_along, find_doorways, load_map
+from app.maps import Cell, Doorway, cells_along, find_doorways, load_map
 from app.pipeline.behaviour.executor import Executor
 from app.pipeline.detection.bank import DetectorBank, build_detectors
 from app.pipeline.detection.base import Cause, Detection, DetectionSource, Observation
@@ -59,13 +59,19 @@ def robot_facing(
 
 
 def drive(
-    robot: KinematicRobot, bank: DetectorBank, seconds: float, speed: float = CRUISE
+    robot: KinematicRobot,
+    bank: DetectorBank,
+    seconds: float,
+    speed: float = CRUISE,
+    planned: tuple[Cell, ...] = (),
 ) -> list[tuple[Detection, Pose2D]]:
-    """Drive straight for `seconds`, running the bank every tick; detections with the pose."""
+    """Drive straight for `seconds`, running the bank every tick; detections with the pose.
+    `planned` stands for the executor's next cells (none: no plan to go by)."""
     out = []
     robot.set_body_velocity(speed, 0.0)
-    for tick in range(round(seconds / TICK)):
-        obs = Observation.read(robot, GRID, tick=tick, sensing=True)
+    start = round(robot.sim_time / TICK)
+    for tick in range(start, start + round(seconds / TICK)):
+        obs = Observation.read(robot, GRID, tick=tick, planned_cells=planned, sensing=True)
         out += [(d, obs.pose) for d in bank.run(obs)]
         robot.advance(TICK)
     return out
@@ -129,6 +135,24 @@ def test_a_threshold_across_a_doorway_is_its_doorway_before_the_robot_reaches_it
         # Head on, the nearest sensed point is the near flank, just short of the crest.
         assert evidence["distance_ahead_m"] == pytest.approx(crest - ROBOT_RADIUS_M, abs=0.04)
     assert Cause.CABLE not in causes(found)
+
+
+def test_a_threshold_is_reported_once_the_route_goes_through_its_doorway():
+    a, b = strip_line()
+    robot = robot_facing((STRIP.x, STRIP.y), math.pi / 2, 0.9)
+    robot.add_ridge(a, b, RIDGE_HEIGHT_M)
+    bank = sensor_bank()
+    below = GRID.world_to_cell(STRIP.x, STRIP.y - 0.35)
+    assert below == (13, 8) and (12, 8) in DOOR.cells
+    # The route turns along the wall in the cell before the door: the robot looks at the
+    # threshold (well within the array's reach after 1.5 s) but is not going over it.
+    along_wall = (below, (13, 9), (13, 10))
+    assert drive(robot, bank, 1.5, planned=along_wall) == []
+    # The route goes through the door: reported at once, the ridge still ahead.
+    through = (below, (12, 8), (11, 8))
+    found = drive(robot, bank, 0.1, planned=through)
+    assert causes(found) == [Cause.DOORWAY_BOUNDARY]
+    assert found[0][0].evidence["distance_ahead_m"] > 0.1
 
 
 def test_the_same_ridge_away_from_a_door_is_a_cable_not_a_threshold():

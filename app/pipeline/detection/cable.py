@@ -1,11 +1,11 @@
 """The cable detectors: a thin ridge ahead that is not a threshold, and a loaded brush roll.
 
 `CableDetector` is the pre-emptive one: it reads the forward floor array through the shared
-`RidgeSensor` and fires on a ridge judged a cable (kinked, ending in open floor, or away from
-the map's doorways), reporting the cells its sensed points fall in. `BrushLoadDetector` is the
-reactive one, what a vacuum without a floor array has: the brush motor's load jumping over a
-threshold and staying there means something is wound into the roll; it reports the cells under
-the robot's front half, where the roll is.
+`RidgeSensor` and fires on a ridge judged a cable (kinked, off a doorway's line, or away from
+the map's doorways), reporting the cells its sensed points fall in, once the route is about to
+go onto them. `BrushLoadDetector` is the reactive one, what a vacuum without a floor array has:
+the brush motor's load jumping over a threshold and staying there means something is wound into
+the roll; it reports the cells under the robot's front half, where the roll is.
 """
 
 from __future__ import annotations
@@ -18,7 +18,14 @@ import numpy as np
 from app.geometry import ROBOT_RADIUS_M
 from app.maps import GridMap, cells_along
 from app.pipeline.detection.base import Cause, Detection, Observation
-from app.pipeline.detection.ridges import FiredTracks, RidgeSensor, RidgeVerdict, ridge_evidence
+from app.pipeline.detection.ridges import (
+    ROUTE_LOOKAHEAD_CELLS,
+    FiredTracks,
+    RidgeSensor,
+    RidgeVerdict,
+    on_route,
+    ridge_evidence,
+)
 
 BRUSH_JAM_LOAD = 0.5
 """Brush load (1 = the roll's rated stall) above which it counts as caught. A free roll on
@@ -36,9 +43,12 @@ app/sim/robot.py): the cells from here to the front edge are where a caught cabl
 
 @dataclass
 class CableDetector:
-    """Fires once per ridge the shared sensor judges a cable (Cause.CABLE)."""
+    """Fires once per ridge the shared sensor judges a cable (Cause.CABLE), as soon as the
+    route is about to go onto the cells it was sensed in (see `on_route`; `route_lookahead`
+    None reports every cable seen)."""
 
     ridges: RidgeSensor
+    route_lookahead: int | None = ROUTE_LOOKAHEAD_CELLS
     cause: Cause = field(default=Cause.CABLE, init=False)
     _fired: FiredTracks = field(default_factory=lambda: FiredTracks(), init=False, repr=False)
 
@@ -47,17 +57,20 @@ class CableDetector:
         return cls(RidgeSensor(grid))
 
     def detect(self, obs: Observation) -> Detection | None:
-        track = self._fired.first_new(self.ridges.update(obs), RidgeVerdict.CABLE)
-        if track is None:
-            return None
-        return Detection(
-            cause=self.cause,
-            cells=self.ridges.cells_of(track.points),
-            evidence=ridge_evidence(track, obs),
-            sim_time=obs.sim_time,
-            tick=obs.tick,
-            robot_cell=obs.cell,
-        )
+        for track in self._fired.pending(self.ridges.update(obs), RidgeVerdict.CABLE):
+            cells = self.ridges.cells_of(track.points)
+            if not on_route(obs, frozenset(cells), self.route_lookahead):
+                continue
+            self._fired.mark(track)
+            return Detection(
+                cause=self.cause,
+                cells=cells,
+                evidence=ridge_evidence(track, obs),
+                sim_time=obs.sim_time,
+                tick=obs.tick,
+                robot_cell=obs.cell,
+            )
+        return None
 
     def reset(self) -> None:
         self.ridges.reset()

@@ -388,20 +388,39 @@ class RidgeSensor:
         return tuple(sorted(c for c in cells if self.grid.in_bounds(c)))
 
 
+ROUTE_LOOKAHEAD_CELLS = 3
+"""A judged ridge is reported once the robot's route is about to go onto it: its cells hold the
+robot's cell or one of the next this many planned cells. The oracle looks two cells ahead (the
+cell before the anomaly, then the anomaly); the array sees a ridge up to about 0.5 m ahead of
+the body centre, a cell and a half, so one more."""
+
+
+def on_route(obs: Observation, cells: frozenset[Cell], lookahead: int | None) -> bool:
+    """Whether the robot's route is about to go onto `cells`.
+
+    True when `lookahead` is None (report whatever is seen), when there is no plan to go by
+    (the executor gives none outside coverage), or when the robot's cell or one of its next
+    `lookahead` planned cells is one of `cells`. A ridge seen while the route turns away before
+    it is not reported (the robot looked at a door it was not going through).
+    """
+    if lookahead is None or not obs.planned_cells:
+        return True
+    return obs.cell in cells or any(c in cells for c in obs.planned_cells[:lookahead])
+
+
 class FiredTracks:
     """Which judged tracks a detector has reported: each once, as long as it is live."""
 
     def __init__(self) -> None:
         self._ids: set[int] = set()
 
-    def first_new(self, tracks: list[RidgeTrack], verdict: RidgeVerdict) -> RidgeTrack | None:
-        """The oldest live track judged `verdict` not reported yet, now marked reported."""
+    def pending(self, tracks: list[RidgeTrack], verdict: RidgeVerdict) -> list[RidgeTrack]:
+        """Live tracks judged `verdict` and not reported yet, oldest first."""
         self._ids &= {t.track_id for t in tracks}
-        for track in tracks:
-            if track.verdict is verdict and track.track_id not in self._ids:
-                self._ids.add(track.track_id)
-                return track
-        return None
+        return [t for t in tracks if t.verdict is verdict and t.track_id not in self._ids]
+
+    def mark(self, track: RidgeTrack) -> None:
+        self._ids.add(track.track_id)
 
 
 def distance_ahead(pose: Pose2D, xy: np.ndarray) -> np.ndarray:

@@ -5,7 +5,9 @@ judged a threshold: a straight line across one of the doorways `find_doorways` f
 robot's own map. The map, not the simulator's anomaly list, is what says where doors are: a
 straight cable and a threshold read alike, and the array (0.35 m wide) never spans a whole
 0.7-0.9 m opening to see both jambs. It reports the doorway's cells, before the robot reaches
-the ridge, with the line it saw as evidence.
+the ridge, with the line it saw as evidence, once the route is about to go through that
+doorway: a threshold seen while the route turns away before it is left alone, as the oracle
+leaves it.
 """
 
 from __future__ import annotations
@@ -14,18 +16,28 @@ from dataclasses import dataclass, field
 
 from app.maps import GridMap
 from app.pipeline.detection.base import Cause, Detection, Observation
-from app.pipeline.detection.ridges import FiredTracks, RidgeSensor, RidgeVerdict, ridge_evidence
+from app.pipeline.detection.ridges import (
+    ROUTE_LOOKAHEAD_CELLS,
+    FiredTracks,
+    RidgeSensor,
+    RidgeVerdict,
+    on_route,
+    ridge_evidence,
+)
 
 
 @dataclass
 class ThresholdDetector:
-    """Fires once per ridge the shared sensor judges a threshold (Cause.DOORWAY_BOUNDARY).
+    """Fires once per ridge the shared sensor judges a threshold (Cause.DOORWAY_BOUNDARY), as
+    soon as the route is about to cross its doorway (see `on_route`; `route_lookahead` None
+    reports every threshold seen).
 
     `distance_ahead_m` in the evidence is how far the ridge's nearest sensed point lies ahead
     of the bumper when it fired; `line_distance_m` how far the line is from the body centre.
     """
 
     ridges: RidgeSensor
+    route_lookahead: int | None = ROUTE_LOOKAHEAD_CELLS
     cause: Cause = field(default=Cause.DOORWAY_BOUNDARY, init=False)
     _fired: FiredTracks = field(default_factory=lambda: FiredTracks(), init=False, repr=False)
 
@@ -34,17 +46,20 @@ class ThresholdDetector:
         return cls(RidgeSensor(grid))
 
     def detect(self, obs: Observation) -> Detection | None:
-        track = self._fired.first_new(self.ridges.update(obs), RidgeVerdict.THRESHOLD)
-        if track is None or track.doorway is None:
-            return None
-        return Detection(
-            cause=self.cause,
-            cells=tuple(sorted(track.doorway.cells)),
-            evidence=ridge_evidence(track, obs),
-            sim_time=obs.sim_time,
-            tick=obs.tick,
-            robot_cell=obs.cell,
-        )
+        for track in self._fired.pending(self.ridges.update(obs), RidgeVerdict.THRESHOLD):
+            door = track.doorway
+            if door is None or not on_route(obs, frozenset(door.cells), self.route_lookahead):
+                continue
+            self._fired.mark(track)
+            return Detection(
+                cause=self.cause,
+                cells=tuple(sorted(door.cells)),
+                evidence=ridge_evidence(track, obs),
+                sim_time=obs.sim_time,
+                tick=obs.tick,
+                robot_cell=obs.cell,
+            )
+        return None
 
     def reset(self) -> None:
         self.ridges.reset()
