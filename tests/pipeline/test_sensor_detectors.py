@@ -225,6 +225,42 @@ def coverage_drive(fakes, seconds: float, noise_m: float) -> tuple[list[Detectio
     return detections, wall_ridges
 
 
+def test_each_doorway_crossing_of_a_coverage_drive_is_reported_once_beforehand(fakes):
+    robot = KinematicRobot(GRID)
+    doors = find_doorways(GRID)
+    for door in doors:
+        (ax, ay), (bx, by) = threshold_strip(GRID, door).endpoints()
+        robot.add_ridge((ax, ay), (bx, by), RIDGE_HEIGHT_M)
+    executor = Executor(
+        robot,
+        GRID,
+        lambda start, cleaned: fakes.greedy_plan(GRID, start, cleaned),
+        lambda a, b: fakes.bfs_path(GRID, a, b),
+    )
+    bank = sensor_bank()
+    executor.start()
+    reported: list[tuple[float, tuple[Cell, ...]]] = []
+    entered: list[tuple[float, tuple[Cell, ...]]] = []
+    inside = None
+    for tick in range(round(200.0 / TICK)):
+        obs = Observation.read(
+            robot, GRID, tick=tick, planned_cells=executor.planned_cells(), sensing=True
+        )
+        found = bank.run(obs)
+        assert all(d.cause is Cause.DOORWAY_BOUNDARY for d in found), found
+        reported += [(obs.sim_time, d.cells) for d in found]
+        door = next((tuple(sorted(d.cells)) for d in doors if obs.cell in d.cells), None)
+        if door is not None and door != inside:
+            entered.append((obs.sim_time, door))
+        inside = door
+        executor.tick()
+        robot.advance(TICK)
+    assert len(entered) >= 4  # the drive does cross doors
+    assert [cells for _, cells in reported] == [cells for _, cells in entered]
+    for (seen, _), (crossed, _) in zip(reported, entered, strict=True):
+        assert 0.3 < crossed - seen < 2.0  # reported before the robot reached the doorway
+
+
 def test_walls_alone_give_no_detection_over_a_coverage_drive(fakes):
     detections, wall_ridges = coverage_drive(fakes, 300.0, noise_m=0.0)
     assert [d.to_dict() for d in detections] == []  # 0 false alarms in 300 s

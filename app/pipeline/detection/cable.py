@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from app.geometry import ROBOT_RADIUS_M
-from app.maps import GridMap, cells_along
+from app.maps import Cell, GridMap, cells_along
 from app.pipeline.detection.base import Cause, Detection, Observation
 from app.pipeline.detection.ridges import (
     ROUTE_LOOKAHEAD_CELLS,
@@ -57,8 +57,17 @@ class CableDetector:
         return cls(RidgeSensor(grid))
 
     def detect(self, obs: Observation) -> Detection | None:
-        for track in self._fired.pending(self.ridges.update(obs), RidgeVerdict.CABLE):
+        tracks = self.ridges.update(obs)
+        # One detection per cable while a reported track of it is live: a cable seen in pieces
+        # (kinks, the array's rows) makes tracks that share cells.
+        reported: set[Cell] = set()
+        for track in self._fired.reported(tracks):
+            reported |= set(self.ridges.cells_of(track.points))
+        for track in self._fired.pending(tracks, RidgeVerdict.CABLE, obs.sim_time):
             cells = self.ridges.cells_of(track.points)
+            if reported & set(cells):
+                self._fired.mark(track)
+                continue
             if not on_route(obs, frozenset(cells), self.route_lookahead):
                 continue
             self._fired.mark(track)
@@ -125,7 +134,7 @@ class BrushLoadDetector:
             robot_cell=obs.cell,
         )
 
-    def front_cells(self, obs: Observation) -> tuple[tuple[int, int], ...]:
+    def front_cells(self, obs: Observation) -> tuple[Cell, ...]:
         """The cells under the robot's front half, from the brush roll to the front edge."""
         c, s = math.cos(obs.pose.yaw), math.sin(obs.pose.yaw)
         line = np.array(

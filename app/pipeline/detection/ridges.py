@@ -408,16 +408,34 @@ def on_route(obs: Observation, cells: frozenset[Cell], lookahead: int | None) ->
     return obs.cell in cells or any(c in cells for c in obs.planned_cells[:lookahead])
 
 
+IN_VIEW_S = 0.5
+"""A judged ridge is reported only while the array still sees it, within this long (between two
+rows of rays a ridge drops out of view for a few sweeps): a route that turns back towards a
+ridge seen a while ago waits until it is in view again."""
+
+
 class FiredTracks:
     """Which judged tracks a detector has reported: each once, as long as it is live."""
 
     def __init__(self) -> None:
         self._ids: set[int] = set()
 
-    def pending(self, tracks: list[RidgeTrack], verdict: RidgeVerdict) -> list[RidgeTrack]:
-        """Live tracks judged `verdict` and not reported yet, oldest first."""
+    def pending(
+        self, tracks: list[RidgeTrack], verdict: RidgeVerdict, now: float
+    ) -> list[RidgeTrack]:
+        """Live tracks judged `verdict`, in view at `now` and not reported yet, oldest first."""
         self._ids &= {t.track_id for t in tracks}
-        return [t for t in tracks if t.verdict is verdict and t.track_id not in self._ids]
+        return [
+            t
+            for t in tracks
+            if t.verdict is verdict
+            and t.track_id not in self._ids
+            and now - t.last_seen <= IN_VIEW_S
+        ]
+
+    def reported(self, tracks: list[RidgeTrack]) -> list[RidgeTrack]:
+        """The live tracks already reported."""
+        return [t for t in tracks if t.track_id in self._ids]
 
     def mark(self, track: RidgeTrack) -> None:
         self._ids.add(track.track_id)
@@ -437,7 +455,10 @@ def ridge_evidence(track: RidgeTrack, obs: Observation) -> dict[str, object]:
         "verdict": track.verdict.value if track.verdict is not None else None,
         "height_max_m": round(float(pts[:, 2].max()), 4),
         "height_median_m": round(float(np.median(pts[:, 2])), 4),
-        "distance_ahead_m": round(float(distance_ahead(obs.pose, pts[:, :2]).min()), 3),
+        # From what is in view now: a long track's first points may lie behind the robot.
+        "distance_ahead_m": round(
+            float(distance_ahead(obs.pose, track.sweeps[-1][:, :2]).min()), 3
+        ),
         "sweeps": len(track.sweeps),
         "points": len(pts),
         "seen_for_s": round(track.last_seen - track.first_seen, 3),

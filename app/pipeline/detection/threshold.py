@@ -46,9 +46,16 @@ class ThresholdDetector:
         return cls(RidgeSensor(grid))
 
     def detect(self, obs: Observation) -> Detection | None:
-        for track in self._fired.pending(self.ridges.update(obs), RidgeVerdict.THRESHOLD):
+        tracks = self.ridges.update(obs)
+        # One detection per doorway while any reported track of it is live: met at an angle, a
+        # threshold is often seen in pieces that make separate tracks.
+        reported = {t.doorway for t in self._fired.reported(tracks)}
+        for track in self._fired.pending(tracks, RidgeVerdict.THRESHOLD, obs.sim_time):
             door = track.doorway
-            if door is None or not on_route(obs, frozenset(door.cells), self.route_lookahead):
+            if door is None or door in reported:
+                self._fired.mark(track)
+                continue
+            if not on_route(obs, frozenset(door.cells), self.route_lookahead):
                 continue
             self._fired.mark(track)
             return Detection(
