@@ -50,11 +50,7 @@ class CableDetector:
     ridges: RidgeSensor
     route_lookahead: int | None = ROUTE_LOOKAHEAD_CELLS
     cause: Cause = field(default=Cause.CABLE, init=False)
-    _fired: FiredTracks = field(default_factory=lambda: FiredTracks(), init=False, repr=False)
-
-    @classmethod
-    def for_grid(cls, grid: GridMap) -> CableDetector:
-        return cls(RidgeSensor(grid))
+    _fired: FiredTracks = field(default_factory=FiredTracks, init=False, repr=False)
 
     def detect(self, obs: Observation) -> Detection | None:
         tracks = self.ridges.update(obs)

@@ -120,9 +120,10 @@ class DoorOpening:
         )
 
     @classmethod
-    def of(cls, grid: GridMap, door: Doorway) -> DoorOpening:
+    def of(cls, grid: GridMap, door: Doorway) -> DoorOpening | None:
         """The opening of `door`: where the free run through its middle is narrowest (the
-        wall's thickness), from the cell before the door to the cell after it."""
+        wall's thickness), from the cell before the door to the cell after it; None if the
+        pixel layer shows no opening there."""
         n, res = grid.tile_px, grid.resolution
         rows = [r for r, _ in door.cells]
         cols = [c for _, c in door.cells]
@@ -145,7 +146,7 @@ class DoorOpening:
             stop = middle + int(walls_after[0]) if walls_after.size else len(line)
             runs.append((a, start, stop))
         if not runs:
-            raise ValueError(f"doorway {door.cells} has no opening in the pixel layer")
+            return None
         narrowest = min(stop - start for _, start, stop in runs)
         band = [(a, start, stop) for a, start, stop in runs if stop - start == narrowest]
         a0, a1 = band[0][0], band[-1][0] + 1
@@ -279,7 +280,8 @@ class RidgeSensor:
 
     def __init__(self, grid: GridMap, *, body_height_m: float = BODY_ORIGIN_HEIGHT_M) -> None:
         self.grid = grid
-        self.openings = [DoorOpening.of(grid, door) for door in find_doorways(grid)]
+        openings = (DoorOpening.of(grid, door) for door in find_doorways(grid))
+        self.openings = [o for o in openings if o is not None]
         self.walls = WallProximity(grid)
         self.body_height_m = body_height_m
         self.tracks: list[RidgeTrack] = []

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from app.maps import GridMap
 from app.pipeline.detection.base import Cause, Detection, Observation
 from app.pipeline.detection.ridges import (
     ROUTE_LOOKAHEAD_CELLS,
@@ -39,11 +38,7 @@ class ThresholdDetector:
     ridges: RidgeSensor
     route_lookahead: int | None = ROUTE_LOOKAHEAD_CELLS
     cause: Cause = field(default=Cause.DOORWAY_BOUNDARY, init=False)
-    _fired: FiredTracks = field(default_factory=lambda: FiredTracks(), init=False, repr=False)
-
-    @classmethod
-    def for_grid(cls, grid: GridMap) -> ThresholdDetector:
-        return cls(RidgeSensor(grid))
+    _fired: FiredTracks = field(default_factory=FiredTracks, init=False, repr=False)
 
     def detect(self, obs: Observation) -> Detection | None:
         tracks = self.ridges.update(obs)
