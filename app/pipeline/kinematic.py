@@ -49,6 +49,8 @@ class FloorArrayLayout:
     fans its rays down onto the floor in lateral rows, `ahead_m` in front of the bumper, each
     row `rays_per_row` rays evenly across `2 * half_width_m`. Rays are numbered row by row,
     left to right, so consecutive indices within a row are lateral neighbours on the floor.
+    The default, four rows of eight, is 32 rays from 7 cm up like the fan measured on the landed
+    sim (DESIGN.md section 4), spread from 0.05 to 0.35 m ahead of the bumper.
     """
 
     ahead_m: tuple[float, ...] = (0.05, 0.15, 0.25, 0.35)
@@ -119,7 +121,7 @@ def _distance_to_polyline(x: np.ndarray, y: np.ndarray, points: np.ndarray) -> n
     best = np.full(px.shape, np.inf)
     for (ax, ay), (bx, by) in zip(points[:-1], points[1:], strict=True):
         ux, uy = bx - ax, by - ay
-        length2 = ux * ux + uy * uy
+        length2 = max(ux * ux + uy * uy, 1e-12)
         t = np.clip(((px - ax) * ux + (py - ay) * uy) / length2, 0.0, 1.0)
         best = np.minimum(best, np.hypot(px - (ax + t * ux), py - (ay + t * uy)))
     return best.reshape(np.shape(x))
