@@ -69,7 +69,7 @@ def build_pipeline(
             wall_clock=wall_clock,
         )
         return Pipeline(executor)
-    detectors = build_detectors()
+    detectors = build_detectors(scenario.detection, grid=grid)
     holder: dict[str, RecoveryController] = {}
 
     def keep_clear() -> frozenset[Cell]:

@@ -84,6 +84,8 @@ class Run:
         """`fmea` is the table the run uses; without it, the one at `settings.fmea_path`
         (`VACUUM_FMEA_PATH`) is loaded when the pipeline is on."""
         self.scenario = scenario
+        self.sensing = scenario.pipeline and scenario.detection == "detectors"
+        """The sensor detectors run, so the floor array, motor loads and wheel drop are read."""
         self.grid = grid if grid is not None else load_map(scenario.map)
         check_against_map(scenario, self.grid)
         self.bus = bus or EventBus()
@@ -94,6 +96,7 @@ class Run:
             seed=scenario.seed,
             pose_noise_m=scenario.pose_noise_m,
             heading_noise_rad=scenario.heading_noise_rad,
+            floor_ranging=self.sensing,
         )
         if scenario.pipeline and fmea is None:
             fmea = load_run_fmea((settings or Settings()).fmea_path)
@@ -281,7 +284,11 @@ class Run:
         assert ctl is not None and bank is not None
         self.truth.refresh_if_moved()
         obs = Observation.read(
-            self.sim, self.grid, tick=self.ticks, planned_cells=self.executor.planned_cells()
+            self.sim,
+            self.grid,
+            tick=self.ticks,
+            planned_cells=self.executor.planned_cells(),
+            sensing=self.sensing,
         )
         before = ctl.current_response
         ctl.tick(obs, bank.run(obs))

@@ -159,7 +159,9 @@ class Simulator:
     `pose_noise_m` / `heading_noise_rad` are the stationary stds of the localisation error that
     `pose()` adds to the true pose (a Gauss-Markov process with time constant
     `pose_noise_tau_s`); 0 (the default) makes `pose()` exactly `true_pose()`.
-    `floor_noise_std` is the floor-scan range noise (metres), `floor_ranger` its ray geometry.
+    `floor_noise_std` is the floor-scan range noise (metres), `floor_ranger` its ray geometry;
+    `floor_ranging` False switches the array off (runs whose detectors never read it skip the
+    cast, about a tenth of a control tick), and `floor_scan()` then refuses to answer.
     """
 
     def __init__(
@@ -174,6 +176,7 @@ class Simulator:
         lidar_noise_std: float = 0.005,
         floor_ranger: FloorRangerConfig | None = None,
         floor_noise_std: float = 0.003,
+        floor_ranging: bool = True,
         pose_noise_m: float = 0.0,
         heading_noise_rad: float = 0.0,
         pose_noise_tau_s: float = 5.0,
@@ -193,6 +196,7 @@ class Simulator:
         self.lidar_noise_std = lidar_noise_std
         self.jam_min_speed = jam_min_speed
         self._rng = np.random.default_rng(seed)
+        self.floor_ranging = floor_ranging
         self._floor_ranger = FloorRanger(
             floor_ranger or FloorRangerConfig(),
             bumper_x=self.params.radius,
@@ -250,7 +254,7 @@ class Simulator:
         self._ray_geomid = np.zeros(lidar_rays, dtype=np.int32)
         self._ray_dist = np.zeros(lidar_rays, dtype=np.float64)
         self._geomgroup = np.asarray(names.LIDAR_GEOMGROUP, dtype=np.uint8)
-        self._floor_scan = self._sweep_floor()
+        self._floor_scan = self._sweep_floor() if floor_ranging else None
 
     # -- RobotIO ---------------------------------------------------------------------------------
     @property
@@ -310,7 +314,10 @@ class Simulator:
 
     def floor_scan(self) -> FloorScan:
         """The latest sweep of the forward floor-ranging array, taken on the 20 Hz sample grid
-        inside `step()` (reading it casts nothing and draws no noise)."""
+        inside `step()` (reading it casts nothing and draws no noise). RuntimeError when the
+        array is off."""
+        if self._floor_scan is None:
+            raise RuntimeError("this simulator's floor-ranging array is off (floor_ranging=False)")
         return self._floor_scan
 
     def wheel_drop(self) -> tuple[bool, bool]:
@@ -584,7 +591,8 @@ class Simulator:
             self._steps += k
             n -= k
             if self._steps % SAMPLE_STEPS == 0:
-                self._floor_scan = self._sweep_floor()
+                if self.floor_ranging:
+                    self._floor_scan = self._sweep_floor()
                 self._pose_error.advance()
 
     def _sweep_floor(self) -> FloorScan:
