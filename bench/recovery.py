@@ -8,9 +8,13 @@ latency, and the overhead over the baseline in total and per recovery (the disse
 Tables 6.2-6.4 measure the same: 14.33 s per doorway met without replanning).
 
     python bench/recovery.py [--json] [--maps NAME ...] [--cases NAME ...] [--jobs N]
+                             [--detection oracle|detectors|both]
 
---json makes the last stdout line {"results": [{"map", "case", "replan", "success", ...,
-"overhead_s", "overhead_per_recovery_s"}, ...]}.
+`--detection` picks how anomalies are detected: `oracle` (the default: told the ground truth
+when the route is about to meet them, the dissertation's fake detection), `detectors` (sensed:
+the floor-ranging array, brush load and wheel drop), or `both`. Each mode has its own `none`
+baseline. --json makes the last stdout line {"results": [{"map", "case", "detection",
+"replan", "success", ..., "overhead_s", "overhead_per_recovery_s"}, ...]}.
 Targets: every run success with coverage 1.0, docked; with replanning the doorway and
 cable runs take less sim time than without.
 """
@@ -53,10 +57,16 @@ def anomalies_for(name: str, case: str) -> list[dict]:
     return cases[case]
 
 
-def bench_one(job: tuple[str, str, bool]) -> dict:
-    name, case, replan = job
+def bench_one(job: tuple[str, str, str, bool]) -> dict:
+    name, case, detection, replan = job
     scenario = Scenario.from_dict(
-        {"map": name, "pipeline": True, "replan": replan, "anomalies": anomalies_for(name, case)}
+        {
+            "map": name,
+            "pipeline": True,
+            "replan": replan,
+            "detection": detection,
+            "anomalies": anomalies_for(name, case),
+        }
     )
     t0 = time.perf_counter()
     run = Run(scenario)
@@ -66,6 +76,7 @@ def bench_one(job: tuple[str, str, bool]) -> dict:
     return {
         "map": name,
         "case": case,
+        "detection": detection,
         "replan": replan,
         "success": result["success"],
         "state": result["state"],
@@ -87,10 +98,13 @@ def main() -> int:
     parser.add_argument("--maps", nargs="*", default=None)
     parser.add_argument("--cases", nargs="*", default=list(CASES), choices=CASES)
     parser.add_argument("--jobs", type=int, default=2, help="parallel runs (processes)")
+    parser.add_argument("--detection", choices=("oracle", "detectors", "both"), default="oracle")
     args = parser.parse_args()
+    modes = ("oracle", "detectors") if args.detection == "both" else (args.detection,)
     jobs = [
-        (name, case, replan)
+        (name, case, mode, replan)
         for name in (args.maps or bundled_map_names())
+        for mode in modes
         for case in args.cases
         for replan in ((True,) if case == "none" else (True, False))
     ]
@@ -98,7 +112,7 @@ def main() -> int:
         rows = list(pool.map(bench_one, jobs))
     add_overheads(rows)
     print(
-        f"{'map':14s} {'case':9s} {'replan':6s} {'ok':>3s} {'cov':>6s} {'state':>7s} "
+        f"{'map':14s} {'case':9s} {'det':9s} {'replan':6s} {'ok':>3s} {'cov':>6s} {'state':>7s} "
         f"{'sim s':>7s} {'wall s':>6s} {'rec':>5s} {'int':>3s} {'lat':>3s} {'over s':>6s} "
         f"{'s/rec':>5s}  failure"
     )
@@ -106,16 +120,16 @@ def main() -> int:
         lat = "-" if row["max_latency_ticks"] is None else str(row["max_latency_ticks"])
         replan = "-" if row["case"] == "none" else ("yes" if row["replan"] else "no")
         print(
-            f"{row['map']:14s} {row['case']:9s} {replan:6s} "
+            f"{row['map']:14s} {row['case']:9s} {row['detection']:9s} {replan:6s} "
             f"{'y' if row['success'] else 'n':>3s} {row['coverage']:6.3f} {row['state']:>7s} "
             f"{row['sim_time_s']:7.1f} {row['wall_time_s']:6.1f} "
             f"{row['recoveries_succeeded']:>2d}/{row['recoveries']:<2d} {row['interventions']:3d} "
             f"{lat:>3s} {_fmt(row['overhead_s'], 6)} {_fmt(row['overhead_per_recovery_s'], 5)}  "
             f"{row['failure_reason']}"
         )
-    by_key = {(r["map"], r["case"], r["replan"]): r for r in rows}
-    for (name, case, replan), row in by_key.items():
-        other = by_key.get((name, case, False))
+    by_key = {(r["map"], r["case"], r["detection"], r["replan"]): r for r in rows}
+    for (name, case, mode, replan), row in by_key.items():
+        other = by_key.get((name, case, mode, False))
         if replan and other is not None and case in ("doorways", "cable"):
             faster = row["sim_time_s"] < other["sim_time_s"]
             per = ""
@@ -125,7 +139,7 @@ def main() -> int:
                     f"{other['overhead_per_recovery_s']:.1f} s"
                 )
             print(
-                f"{name} {case}: replan {row['sim_time_s']:.1f} s vs no replan "
+                f"{name} {case} ({mode}): replan {row['sim_time_s']:.1f} s vs no replan "
                 f"{other['sim_time_s']:.1f} s -> {'faster' if faster else 'NOT faster'}{per}"
             )
     if args.json:
@@ -134,12 +148,12 @@ def main() -> int:
 
 
 def add_overheads(rows: list[dict]) -> None:
-    """Give each successful row `overhead_s` (its sim time minus its map's `none` run) and
-    `overhead_per_recovery_s` (that over its recoveries); None where there is no baseline, the
-    run failed, or it made no recovery."""
-    baseline = {r["map"]: r for r in rows if r["case"] == "none" and r["success"]}
+    """Give each successful row `overhead_s` (its sim time minus the `none` run of its map and
+    detection mode) and `overhead_per_recovery_s` (that over its recoveries); None where there
+    is no baseline, the run failed, or it made no recovery."""
+    baseline = {(r["map"], r["detection"]): r for r in rows if r["case"] == "none" and r["success"]}
     for row in rows:
-        base = baseline.get(row["map"])
+        base = baseline.get((row["map"], row["detection"]))
         over = None
         if base is not None and row["success"] and row["case"] != "none":
             over = round(row["sim_time_s"] - base["sim_time_s"], 2)
