@@ -168,8 +168,38 @@ def test_the_same_ridge_away_from_a_door_is_a_cable_not_a_threshold():
         assert Cause.DOORWAY_BOUNDARY not in causes(found)
         hit, pose = found[0]
         assert distance_to_line(pose, a, b) > ROBOT_RADIUS_M + 0.02
-        # Its cells are where it was sensed: on the ridge's own cells.
-        assert set(hit.cells) <= cells_along(GRID, np.array([a, b]))
+        # Longer than the array is wide, it ran out of view at both ends: its cells are the
+        # ridge's whole length and go on along its line (the array cannot see where it ends).
+        row = {r for r, _ in cells_along(GRID, np.array([a, b]))}
+        assert cells_along(GRID, np.array([a, b])) <= set(hit.cells), approach_deg
+        assert {r for r, _ in hit.cells} == row
+
+
+def test_a_cable_met_head_on_is_reported_along_its_line_beyond_the_view():
+    # A cable running away to the robot's left, far longer than the array is wide; the robot
+    # meets its right end head on. Only cells in view would leave the responder a single cell
+    # to push along the cable's own length (the robot then ran onto the rest of it).
+    x, y = OPEN_SPOT
+    a, b = np.array([x + 0.10, y]), np.array([x - 1.0, y])
+    robot = robot_facing(OPEN_SPOT, math.pi / 2, 0.8)
+    robot.add_cable([a, b], CABLE_HEIGHT_M)
+    found = drive(robot, sensor_bank(), 2.5)
+    assert causes(found)[:1] == [Cause.CABLE]
+    hit, pose = found[0]
+    # It was seen at most 0.19 m to the robot's left, yet the cells reach the cable's far end...
+    assert cells_along(GRID, np.array([a, b])) <= set(hit.cells)
+    # ...not past its right end, which the array saw inside its view.
+    assert max(c for _, c in hit.cells) == GRID.world_to_cell(*a)[1]
+
+
+def test_a_cable_seen_whole_is_reported_on_its_own_cells():
+    x, y = OPEN_SPOT
+    cable = [(x - 0.10, y), (x + 0.10, y)]
+    robot = robot_facing(OPEN_SPOT, math.pi / 2, 0.8)
+    robot.add_cable(cable, CABLE_HEIGHT_M)
+    found = drive(robot, sensor_bank(), 2.5)
+    assert causes(found)[:1] == [Cause.CABLE]
+    assert set(found[0][0].cells) == cells_along(GRID, np.array(cable))
 
 
 def test_a_kinked_cable_across_a_doorways_far_side_is_a_cable():
@@ -184,7 +214,9 @@ def test_a_kinked_cable_across_a_doorways_far_side_is_a_cable():
         assert causes(found)[:1] == [Cause.CABLE], offset
         assert Cause.DOORWAY_BOUNDARY not in causes(found)
         hit, _ = found[0]
-        assert set(hit.cells) <= cells_along(GRID, np.array(cable))
+        # Its cells hold where it was sensed (its ends are out of view, so they go on along
+        # the sensed leg's line as well).
+        assert len(set(hit.cells) & cells_along(GRID, np.array(cable))) >= 2
 
 
 # -- walls and noise -------------------------------------------------------------------------

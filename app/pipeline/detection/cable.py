@@ -2,10 +2,14 @@
 
 `CableDetector` is the pre-emptive one: it reads the forward floor array through the shared
 `RidgeSensor` and fires on a ridge judged a cable (kinked, off a doorway's line, or away from
-the map's doorways), reporting the cells its sensed points fall in, once the route is about to
-go onto them. `BrushLoadDetector` is the reactive one, what a vacuum without a floor array has:
-the brush motor's load jumping over a threshold and staying there means something is wound into
-the roll; it reports the cells under the robot's front half, where the roll is.
+the map's doorways), once the route is about to go onto the cells its sensed points fall in. A
+cable met head on runs out of the array's view, so the cells reported go on along its sensed
+line past each end the array could not see beyond, until the map's floor ends (`CABLE_EXTENT_M`
+at most): a responder given only the cells in view pushed the cable along its own length and
+ran onto the rest of it. `BrushLoadDetector` is the reactive one, what
+a vacuum without a floor array has: the brush motor's load jumping over a threshold and staying
+there means something is wound into the roll; it reports the cells under the robot's front
+half, where the roll is.
 """
 
 from __future__ import annotations
@@ -21,11 +25,14 @@ from app.pipeline.detection.base import Cause, Detection, Observation
 from app.pipeline.detection.ridges import (
     ROUTE_LOOKAHEAD_CELLS,
     FiredTracks,
+    RidgeLine,
     RidgeSensor,
+    RidgeTrack,
     RidgeVerdict,
     on_route,
     ridge_evidence,
 )
+from app.pipeline.robot_io import BODY_ORIGIN_HEIGHT_M, FloorScan
 
 BRUSH_JAM_LOAD = 0.5
 """Brush load (1 = the roll's rated stall) above which it counts as caught. A free roll on
@@ -39,6 +46,68 @@ tick or two, a tangle holds it."""
 BRUSH_CENTRE_X_M = 0.065
 """Where the brush roll sits ahead of the body origin (the vacuum model's brush box centre,
 app/sim/robot.py): the cells from here to the front edge are where a caught cable lies."""
+
+
+CABLE_EXTENT_M = 4.0
+"""How far a sensed cable is assumed to go on along its line beyond each end that left the
+array's view (a household cable is a few metres; the bundled scenarios' are at most 3.8 m).
+The floor's end (a wall, furniture) stops it sooner."""
+
+VIEW_BEYOND_M = 0.02
+"""A sensed end counts as the cable's end only when the floor this far beyond it (more than the
+12 mm ray spacing) lies inside the array's view, at least `VIEW_MARGIN_M` inside its edges,
+and the array's rows run along the cable (within `VIEW_ACROSS_TOL_RAD`): then a row that saw
+the cable also saw bare floor past its end. A cable met at a slant crosses each row in one
+spot, so its sensed ends say nothing about where it ends."""
+
+VIEW_MARGIN_M = 0.01
+
+VIEW_ACROSS_TOL_RAD = math.radians(25.0)
+
+
+def fan_footprint(
+    scan: FloorScan, body_height_m: float = BODY_ORIGIN_HEIGHT_M
+) -> tuple[float, float, float]:
+    """Where the array's rays land on a flat floor, body frame: (nearest x, farthest x, largest
+    |y|)."""
+    down = -scan.directions[:, 2]
+    t = (scan.origins[:, 2] + body_height_m) / np.where(down > 1e-6, down, np.nan)
+    x = scan.origins[:, 0] + t * scan.directions[:, 0]
+    y = scan.origins[:, 1] + t * scan.directions[:, 1]
+    return float(np.nanmin(x)), float(np.nanmax(x)), float(np.nanmax(np.abs(y)))
+
+
+def extended_cells(grid: GridMap, track: RidgeTrack, obs: Observation) -> tuple[Cell, ...]:
+    """The cells a judged cable lies in: the sensed points', plus its line carried on past each
+    end the array could not see beyond, over floor cells, up to `CABLE_EXTENT_M`."""
+    pts = track.points[:, :2]
+    cells = {grid.world_to_cell(float(x), float(y)) for x, y in pts}
+    line = track.line
+    if line is None and len(pts) >= 2:
+        line = RidgeLine.fit(pts)
+    # A kinked ridge has no one line to carry on along.
+    if line is not None and line.straight() and obs.floor_scan is not None:
+        centre = np.array(line.centre)
+        u = np.array(line.direction)
+        along = (pts - centre) @ u
+        near, far, half = fan_footprint(obs.floor_scan)
+        c, s = math.cos(obs.pose.yaw), math.sin(obs.pose.yaw)
+        step = grid.cell_size / 4
+        across = abs(math.sin(line.yaw - obs.pose.yaw)) >= math.cos(VIEW_ACROSS_TOL_RAD)
+        for sign, end in ((-1.0, along.min()), (1.0, along.max())):
+            tip = centre + end * u
+            bx, by = tip + sign * VIEW_BEYOND_M * u - np.array([obs.pose.x, obs.pose.y])
+            fx, fy = bx * c + by * s, -bx * s + by * c
+            m = VIEW_MARGIN_M
+            if across and near + m <= fx <= far - m and abs(fy) <= half - m:
+                continue  # the array sees bare floor beyond this end: the cable stops there
+            for k in range(1, int(CABLE_EXTENT_M / step) + 1):
+                x, y = tip + sign * k * step * u
+                cell = grid.world_to_cell(float(x), float(y))
+                if not grid.is_reachable(cell):
+                    break
+                cells.add(cell)
+    return tuple(sorted(c for c in cells if grid.in_bounds(c)))
 
 
 @dataclass
@@ -69,7 +138,7 @@ class CableDetector:
             self._fired.mark(track)
             return Detection(
                 cause=self.cause,
-                cells=cells,
+                cells=extended_cells(self.ridges.grid, track, obs),
                 evidence=ridge_evidence(track, obs),
                 sim_time=obs.sim_time,
                 tick=obs.tick,
