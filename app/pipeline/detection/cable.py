@@ -48,10 +48,11 @@ BRUSH_CENTRE_X_M = 0.065
 app/sim/robot.py): the cells from here to the front edge are where a caught cable lies."""
 
 
-CABLE_EXTENT_M = 4.0
-"""How far a sensed cable is assumed to go on along its line beyond each end that left the
-array's view (a household cable is a few metres; the bundled scenarios' are at most 3.8 m).
-The floor's end (a wall, furniture) stops it sooner."""
+CABLE_EXTENT_M = 2.0
+"""How far a sensed cable is assumed to go on along its line beyond each end the array could
+not see beyond (the bundled scenarios' cables run up to 3.8 m). Measured on small_house: 4 m
+made a 17-cell sweep for a 6-cell cable that stalled before it ended; 2 m an 11-cell one that
+pushed it to the wall. The floor's end (a wall, furniture) stops it sooner."""
 
 VIEW_BEYOND_M = 0.02
 """A sensed end counts as the cable's end only when the floor this far beyond it (more than the
