@@ -39,7 +39,10 @@ class Settings(BaseSettings):
     """Start the viser 3D view (off in API tests that do not need it)."""
 
     map: str = "custom_house"
-    """Map loaded at start-up and used by runs that do not name one."""
+    """Map loaded at start-up and used by runs that do not name one: a bundled name or a path
+    (the operator's paths are trusted; a client's never are)."""
+    maps_dir: Path | None = None
+    """Folder whose map files clients may name by relative path; None: bundled maps only."""
     speed: Speed = 1.0
     """Pace of runs that do not give one."""
     seed: int = 0

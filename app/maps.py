@@ -16,12 +16,14 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field, replace
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 import numpy as np
 import yaml
 from PIL import Image, UnidentifiedImageError
+
+from app.quoting import quote
 
 Cell = tuple[int, int]
 
@@ -29,6 +31,10 @@ MAPS_DIR = Path(__file__).resolve().parent.parent / "maps"
 DEFAULT_MAP = "custom_house"
 DEFAULT_CELL_SIZE = 0.35
 """Metres: the robot's diameter, the dissertation's cell."""
+MAX_MAP_FILE_BYTES = 16 * 1024 * 1024
+"""A map YAML or text grid larger than this is refused before it is read."""
+MAX_MAP_NAME_CHARS = 1024
+"""Longest map name or path a client may give (the file system's own limit is 4096)."""
 
 _NEIGHBOUR_ORDER: tuple[Cell, ...] = ((-1, 0), (0, 1), (1, 0), (0, -1))
 """up, right, down, left: the dissertation's fixed order."""
@@ -199,8 +205,9 @@ class GridMap:
                     if ch == "D":
                         docks.append((r, c))
                 else:
+                    # The position, not the character: errors never repeat a file's content.
                     raise MapError(
-                        f"{where}: line {r + 1}, column {c + 1}: unknown character {ch!r} "
+                        f"{where}: line {r + 1}, column {c + 1}: unknown character "
                         "(use '#' obstacle, '.' free, 'D' dock)"
                     )
         if len(docks) != 1:
@@ -289,7 +296,9 @@ def _field(meta: dict[str, Any], key: str, path: Path, kind: type, default: Any 
                 raise TypeError
             return value
     except (TypeError, ValueError):
-        raise MapError(f"{path}: field '{key}' must be a {kind.__name__}, got {value!r}") from None
+        raise MapError(
+            f"{path}: field '{key}' must be a {kind.__name__}, got a {type(value).__name__}"
+        ) from None
     raise AssertionError(kind)
 
 
@@ -300,14 +309,22 @@ def _xy(value: Any, path: Path, key: str, length: tuple[int, ...] = (2,)) -> tup
         or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
     ):
         want = " or ".join(str(n) for n in length)
-        raise MapError(f"{path}: field '{key}' must be a list of {want} numbers, got {value!r}")
+        raise MapError(f"{path}: field '{key}' must be a list of {want} numbers")
     return tuple(float(v) for v in value)
 
 
-def read_image(path: Path, yaml_path: Path) -> tuple[np.ndarray, np.ndarray | None]:
-    """Grey values (H, W) uint8 and an optional alpha channel from a PGM (P2/P5) or PNG."""
-    if not path.exists():
-        raise MapError(f"{yaml_path}: field 'image': file {path} does not exist")
+def read_image(
+    path: Path, yaml_path: Path, *, root: Path | None = None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Grey values (H, W) uint8 and an optional alpha channel from a PGM (P2/P5) or PNG.
+
+    With `root`, the image must lie inside that folder (a YAML under the maps folder cannot
+    name /etc/... or ../..). Messages name the field, not the path the YAML gives.
+    """
+    if root is not None and not _inside(path, root):
+        raise MapError(f"{yaml_path}: field 'image': file is outside the maps folder")
+    if _kind_of(path, yaml_path) != "file":
+        raise MapError(f"{yaml_path}: field 'image': file it names does not exist")
     suffix = path.suffix.lower()
     if suffix not in (".pgm", ".png"):
         raise MapError(
@@ -322,10 +339,12 @@ def read_image(path: Path, yaml_path: Path) -> tuple[np.ndarray, np.ndarray | No
             if img.mode == "I;16" or img.mode == "I":
                 raise MapError(f"{yaml_path}: field 'image': 16-bit images are not supported")
             grey = np.asarray(img.convert("L"), dtype=np.uint8)
-    except (UnidentifiedImageError, ValueError):
-        raise MapError(f"{yaml_path}: field 'image': {path} is not a readable PGM/PNG") from None
+    except (UnidentifiedImageError, ValueError, Image.DecompressionBombError):
+        raise MapError(f"{yaml_path}: field 'image': not a readable PGM/PNG") from None
     except OSError as exc:
-        raise MapError(f"{yaml_path}: field 'image': cannot read {path}: {exc}") from None
+        raise MapError(
+            f"{yaml_path}: field 'image': cannot read it ({exc.strerror or 'unreadable'})"
+        ) from None
     return grey, alpha
 
 
@@ -335,20 +354,25 @@ def load_yaml_map(
     cell_size: float | None = None,
     dock_xy: tuple[float, float] | None = None,
     name: str | None = None,
+    root: Path | None = None,
 ) -> GridMap:
     """Load a ROS map_server YAML (+ PGM/PNG) and tile it.
 
     Our own optional keys: `cell_size` (metres, default 0.35) and `dock` ([x, y] world metres).
     The dock is, in order: `dock_xy`, the YAML's `dock`, the world origin when that cell is free,
-    else the free cell whose centre is nearest to the world origin.
+    else the free cell whose centre is nearest to the world origin. With `root`, the image must
+    lie inside that folder.
     """
     path = Path(path)
-    if not path.exists():
-        raise MapError(f"{path}: map file does not exist")
     try:
-        meta = yaml.safe_load(path.read_text())
+        meta = yaml.safe_load(read_map_text(path))
+    except RecursionError:
+        raise MapError(f"{path}: not valid YAML (nested too deeply)") from None
     except yaml.YAMLError as exc:
-        raise MapError(f"{path}: not valid YAML: {exc}") from None
+        # Where, not what: PyYAML's message quotes the offending line of the file.
+        mark = getattr(exc, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        raise MapError(f"{path}: not valid YAML{at}") from None
     if not isinstance(meta, dict):
         raise MapError(f"{path}: a map YAML must be a mapping of fields")
     for key in _YAML_REQUIRED:
@@ -371,7 +395,7 @@ def load_yaml_map(
         )
     mode = _field(meta, "mode", path, str, "trinary")
     if mode not in ("trinary", "scale"):
-        raise MapError(f"{path}: field 'mode' must be 'trinary' or 'scale', got {mode!r}")
+        raise MapError(f"{path}: field 'mode' must be 'trinary' or 'scale'")
     if cell_size is None:
         cell_size = _field(meta, "cell_size", path, float, DEFAULT_CELL_SIZE)
         field_name = "cell_size"
@@ -385,7 +409,7 @@ def load_yaml_map(
             f"{path}: {field_name} {cell_size} is smaller than one pixel ({resolution} m)"
         )
 
-    grey, alpha = read_image(path.parent / image_name, path)
+    grey, alpha = read_image(path.parent / image_name, path, root=root)
     pixel_free, _ = classify_pixels(
         grey,
         negate=bool(negate),
@@ -457,10 +481,8 @@ def load_text_map(
 ) -> GridMap:
     """Load a text grid file ('#', '.', 'D'); `dock_xy` moves the dock (world metres)."""
     path = Path(path)
-    if not path.exists():
-        raise MapError(f"{path}: map file does not exist")
     grid = GridMap.from_text(
-        path.read_text(),
+        read_map_text(path),
         name=path.stem,
         cell_size=DEFAULT_CELL_SIZE if cell_size is None else cell_size,
         source=path,
@@ -480,22 +502,87 @@ def load_map(
     *,
     cell_size: float | None = None,
     dock_xy: tuple[float, float] | None = None,
+    root: Path | None = None,
 ) -> GridMap:
-    """Load a bundled map by name, or a YAML / text grid file by path."""
+    """Load a bundled map by name, or a YAML / text grid file by path (a YAML's image must
+    then lie inside `root`, when given)."""
     text = str(name_or_path)
     if text in bundled_map_names():
         return load_yaml_map(MAPS_DIR / text / "map.yaml", cell_size=cell_size, dock_xy=dock_xy)
     path = Path(text)
     if path.suffix.lower() in (".yaml", ".yml"):
-        return load_yaml_map(path, cell_size=cell_size, dock_xy=dock_xy)
+        return load_yaml_map(path, cell_size=cell_size, dock_xy=dock_xy, root=root)
     if path.suffix.lower() == ".txt":
         return load_text_map(path, cell_size=cell_size, dock_xy=dock_xy)
-    if path.is_dir() and (path / "map.yaml").exists():
-        return load_yaml_map(path / "map.yaml", cell_size=cell_size, dock_xy=dock_xy)
+    if _kind_of(path, text) == "dir" and _kind_of(path / "map.yaml", text) == "file":
+        return load_yaml_map(path / "map.yaml", cell_size=cell_size, dock_xy=dock_xy, root=root)
     raise MapError(
-        f"{text}: unknown map (bundled maps: {', '.join(bundled_map_names())}; "
+        f"{quote(text)}: unknown map (bundled maps: {', '.join(bundled_map_names())}; "
         "or give a path to a .yaml or .txt file)"
     )
+
+
+def map_under(name: str, maps_dir: Path) -> Path:
+    """The map file or folder `name` names inside `maps_dir`, for names that come from
+    outside (API requests): a relative path without '..' that stays inside the folder once
+    symbolic links are followed. Raises MapError quoting at most a prefix of `name`."""
+    if not name or len(name) > MAX_MAP_NAME_CHARS or "\x00" in name:
+        raise MapError(f"{quote(name)}: not a usable map name")
+    relative = PurePosixPath(name)
+    if relative.is_absolute() or ".." in relative.parts:
+        raise MapError(
+            f"{quote(name)}: a map path must be relative to the maps folder, without '..'"
+        )
+    root = maps_dir.resolve()
+    try:
+        target = (root / relative).resolve()
+    except (OSError, RuntimeError):  # a name too long, a loop of symbolic links
+        raise MapError(f"{quote(name)}: not a usable map name") from None
+    if not _inside(target, root):
+        raise MapError(f"{quote(name)}: leads outside the maps folder")
+    if _kind_of(target, name) == "missing":
+        raise MapError(f"{quote(name)}: no such map in the maps folder")
+    return target
+
+
+def read_map_text(path: Path) -> str:
+    """The text of a map file (a YAML or a text grid); MapError unless it is a readable UTF-8
+    file of at most `MAX_MAP_FILE_BYTES`."""
+    kind = _kind_of(path, path)
+    if kind == "missing":
+        raise MapError(f"{path}: map file does not exist")
+    if kind == "dir":
+        raise MapError(f"{path}: is a folder, not a map file")
+    try:
+        if path.stat().st_size > MAX_MAP_FILE_BYTES:
+            raise MapError(f"{path}: larger than {MAX_MAP_FILE_BYTES // 2**20} MiB")
+        data = path.read_bytes()
+    except OSError as exc:
+        raise MapError(f"{path}: cannot read it ({exc.strerror or 'unreadable'})") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MapError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+
+
+def _kind_of(path: Path, shown: object) -> str:
+    """ "file", "dir" or "missing"; MapError, quoting `shown`, for a path the system cannot
+    even look up (a name too long, a NUL byte)."""
+    try:
+        if path.is_file():
+            return "file"
+        return "dir" if path.is_dir() else "missing"
+    except (OSError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or "not a usable path"
+        raise MapError(f"{quote(str(shown))}: {reason}") from None
+
+
+def _inside(path: Path, root: Path) -> bool:
+    """Whether `path` lies inside `root` once both are resolved."""
+    try:
+        return path.resolve().is_relative_to(root.resolve())
+    except (OSError, RuntimeError, ValueError):
+        return False
 
 
 # ---------------------------------------------------------------------------------------------

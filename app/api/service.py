@@ -26,10 +26,11 @@ from app.anomalies.base import check_request_cell
 from app.api import convert
 from app.api import schemas as s
 from app.api.errors import InvalidInput, NotFound, WrongState
+from app.api.map_catalog import MapCatalog
 from app.config import Settings, Speed
-from app.maps import Doorway, GridMap, MapError, bundled_map_names, find_doorways, load_map
+from app.maps import Doorway, GridMap, MapError
 from app.pipeline.events import Event, EventBus
-from app.pipeline.recovery.fmea import FmeaError, FmeaTable
+from app.pipeline.recovery.fmea import FmeaTable
 from app.runtime import Run, RunSnapshot, RunState
 from app.runtime.build import load_run_fmea
 from app.scenario import Scenario, ScenarioError
@@ -57,9 +58,7 @@ class RunService:
         self.settings = settings
         self.default_map = settings.map
         self._lock = threading.RLock()
-        self._grids: dict[str, tuple[GridMap, list[Doorway]]] = {}
-        self._sources: dict[str, str] = {}
-        """Map name (as /api/maps lists it) -> what it was loaded from (bundled name or path)."""
+        self._maps = MapCatalog(settings.map, settings.maps_dir)
         self._records: dict[str, _RunRecord] = {}
         self._current: _RunRecord | None = None
         self._ids = itertools.count(1)
@@ -67,12 +66,16 @@ class RunService:
         """The one bus every run of this service publishes on (the websocket reads it)."""
         self._snapshot_cache: tuple[tuple[object, ...], dict[str, Any]] | None = None
         self._fmea: FmeaTable | None = None
-        self._fmea_error: str | None = None
 
     # -- lifecycle ---------------------------------------------------------------------------
     def start(self) -> None:
-        """Load the default map (the view shows it idle until a run starts)."""
-        self._grid(self.default_map)
+        """Load the default map (the view shows it idle until a run starts) and the FMEA
+        table. A map or a table that cannot be used raises (MapError, FmeaError): the server
+        does not start half-working."""
+        # From here on runs that name no map name the default by its listed name, the one
+        # name a client could give for it too.
+        self.default_map = self._maps.default().name
+        self.fmea_table()
 
     def close(self) -> None:
         """Stop the current run's owner thread (called by the app's lifespan on shutdown)."""
@@ -82,45 +85,39 @@ class RunService:
             self._end(record, stopped=not record.run.finished)
 
     # -- maps and FMEA -----------------------------------------------------------------------
-    def _source(self, name_or_source: str) -> str:
-        """What to load for a map given by its listed name, a bundled name or a path."""
-        return self._sources.get(name_or_source, name_or_source)
+    def _source(self, name: str) -> str:
+        """The source of the map a client names (see MapCatalog.resolve); InvalidInput when
+        this server does not serve that name."""
+        try:
+            return self._maps.resolve(name).source
+        except MapError as exc:
+            raise InvalidInput(f"map: {exc}", field="map") from None
 
-    def _grid(self, name_or_source: str) -> tuple[GridMap, list[Doorway]]:
-        source = self._source(name_or_source)
-        with self._lock:
-            if source not in self._grids:
-                try:
-                    grid = load_map(source)
-                except MapError as exc:
-                    raise InvalidInput(f"map: {exc}", field="map") from None
-                self._grids[source] = (grid, find_doorways(grid))
-                self._sources.setdefault(grid.name, source)
-            return self._grids[source]
+    def _grid(self, source: str) -> tuple[GridMap, tuple[Doorway, ...]]:
+        """A map already in the catalog, by its source or its listed name."""
+        entry = self._maps.loaded(source)
+        return entry.grid, entry.doorways
 
     @property
     def default_map_name(self) -> str:
         """The default map's name as /api/maps lists it (the setting may be a path)."""
-        return self._grid(self.default_map)[0].name
+        return self._maps.default().name
 
     def maps(self) -> list[s.MapInfo]:
-        sources = list(dict.fromkeys([*bundled_map_names(), self.default_map]))
-        return [convert.map_info(*self._grid(n), source=n) for n in sources]
+        return [
+            convert.map_info(e.grid, list(e.doorways), source=e.source)
+            for e in self._maps.listing()
+        ]
 
-    def fmea_table(self) -> FmeaTable | None:
-        """The FMEA table of `settings.fmea_path`, loaded once: the one source for the API and
-        for every run this service starts. None (with a warning logged) when unreadable."""
-        if self._fmea is None and self._fmea_error is None:
-            try:
-                self._fmea = load_run_fmea(self.settings.fmea_path)
-            except FmeaError as exc:
-                self._fmea_error = str(exc)
-                log.warning("FMEA table unreadable: %s", exc)
+    def fmea_table(self) -> FmeaTable:
+        """The FMEA table of `settings.fmea_path`, loaded once (by `start`): the one source for
+        the API and for every run this service starts. Raises FmeaError when unusable."""
+        if self._fmea is None:
+            self._fmea = load_run_fmea(self.settings.fmea_path)
         return self._fmea
 
     def fmea(self) -> list[s.FmeaRow]:
-        table = self.fmea_table()
-        return [] if table is None else [s.FmeaRow.model_validate(r.to_dict()) for r in table]
+        return [s.FmeaRow.model_validate(r.to_dict()) for r in self.fmea_table()]
 
     def anomaly_kinds(self) -> list[s.AnomalyKindInfo]:
         return [s.AnomalyKindInfo.model_validate(k.describe()) for k in ANOMALY_KINDS.values()]
@@ -142,8 +139,6 @@ class RunService:
                 }
             )
             table = self.fmea_table() if request.pipeline else None
-            if request.pipeline and table is None:
-                raise WrongState(f"the FMEA table cannot be read: {self._fmea_error}")
             run = Run(scenario, grid=grid, bus=self.bus, fmea=table)
         except ScenarioError as exc:
             field_name = "planner" if "planner" in str(exc) else None
