@@ -2,7 +2,9 @@
 
 The service raises these; the app turns them into `{"detail": "...", "field": "..."}` answers.
 Request bodies that pydantic rejects get the same shape (422), with `field` naming the first bad
-field, so a client always finds a sentence in `detail` and the culprit in `field`.
+field, and so do Starlette's own refusals (404 for an unknown path, 405 for a wrong method) and
+a server fault (500), so a client always finds a sentence in `detail` and the culprit in
+`field`. No answer repeats more than a short prefix of what the client sent.
 """
 
 from __future__ import annotations
@@ -10,6 +12,15 @@ from __future__ import annotations
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+MAX_LISTED = 20
+"""Validation errors listed in one answer (a list of 10,000 bad cells makes 10,000)."""
+
+FIELD_CHARS = 64
+"""Longest field name an answer repeats (a client may send a 1 MB key)."""
+MESSAGE_CHARS = 200
+"""Longest validation message an answer repeats."""
 
 
 class ApiError(Exception):
@@ -48,15 +59,33 @@ def _field_of(loc: tuple[str | int, ...]) -> str:
     parts = list(loc[1:]) if loc and loc[0] in ("body", "path", "query") else list(loc)
     if not parts:
         return "body"
-    kept = [str(parts[0])]
+    kept = [str(parts[0])[:FIELD_CHARS]]
     kept += [str(p) for p in parts[1:] if isinstance(p, int)]
     return ".".join(kept)
+
+
+def error_body(detail: str, field: str | None = None) -> dict[str, str | None]:
+    """The one shape of every error answer."""
+    return {"detail": detail, "field": field}
 
 
 def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(ApiError)
     async def _api_error(_: Request, exc: ApiError) -> JSONResponse:
-        return JSONResponse({"detail": exc.detail, "field": exc.field}, status_code=exc.status)
+        return JSONResponse(error_body(exc.detail, exc.field), status_code=exc.status)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http_error(_: Request, exc: StarletteHTTPException) -> JSONResponse:
+        detail = exc.detail if isinstance(exc.detail, str) else "request refused"
+        return JSONResponse(error_body(detail), status_code=exc.status_code, headers=exc.headers)
+
+    @app.exception_handler(Exception)
+    async def _server_fault(request: Request, exc: Exception) -> JSONResponse:
+        # Starlette re-raises after this answer, so the server logs the traceback once.
+        return JSONResponse(
+            error_body("internal server error; the server log has the details"),
+            status_code=500,
+        )
 
     @app.exception_handler(RequestValidationError)
     async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
@@ -66,14 +95,22 @@ def install_error_handlers(app: FastAPI) -> None:
         field = _field_of(tuple(errors[0].get("loc", ())))
         # A union (1..50 or "max") fails once per member: say all of them, joined by "or".
         same = [e for e in errors if _field_of(tuple(e.get("loc", ()))) == field]
-        reasons = list(dict.fromkeys(str(e.get("msg", "invalid value")) for e in same))
+        reasons = list(
+            dict.fromkeys(str(e.get("msg", "invalid value"))[:MESSAGE_CHARS] for e in same)
+        )
         message = f"{field}: {' or '.join(reasons)}"
         others = len(errors) - len(same)
         if others:
             message += f" (and {others} more errors)"
         # Keep pydantic's list too: it is what OpenAPI clients expect under 422.
         listed = [
-            {"loc": list(e.get("loc", ())), "msg": e.get("msg"), "type": e.get("type")}
-            for e in errors
+            {
+                "loc": [
+                    p if isinstance(p, int) else str(p)[:FIELD_CHARS] for p in e.get("loc", ())
+                ],
+                "msg": str(e.get("msg", ""))[:MESSAGE_CHARS],
+                "type": str(e.get("type", "")),
+            }
+            for e in errors[:MAX_LISTED]
         ]
         return JSONResponse({"detail": message, "field": field, "errors": listed}, status_code=422)

@@ -12,12 +12,20 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.config import MAX_SPEED, MIN_SPEED
+from app.maps import MAX_MAP_NAME_CHARS
 from app.runtime import RunState
 
 CellModel = tuple[int, int]
 """A grid cell as [row, col]."""
 
 SpeedValue = Annotated[float, Field(ge=MIN_SPEED, le=MAX_SPEED)] | Literal["max"]
+
+NAME_CHARS = 64
+"""Longest name a request may give where a kind, a cause or a planner belongs."""
+MAX_SEED = 2**32 - 1
+"""Seeds are unsigned 32-bit (the simulator's generator refuses negative ones)."""
+MAX_REQUEST_CELLS = 64
+"""Most cells a fake detection may point at."""
 
 
 STOPPED = "stopped"
@@ -35,6 +43,19 @@ class ErrorBody(BaseModel):
 
     detail: str
     field: str | None = None
+
+
+class ValidationIssue(BaseModel):
+    loc: list[str | int]
+    msg: str
+    type: str
+
+
+class ValidationErrorBody(ErrorBody):
+    """A 422: the ErrorBody, and for a body pydantic rejected, its first errors as pydantic
+    lists them."""
+
+    errors: list[ValidationIssue] = []
 
 
 class Health(BaseModel):
@@ -78,14 +99,15 @@ class RunRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    map: str | None = None
-    """A name from /api/maps, a bundled map name or a path; the default map when omitted."""
-    seed: int = 0
+    map: str | None = Field(None, max_length=MAX_MAP_NAME_CHARS)
+    """A name from /api/maps, a bundled map name, or a path relative to the server's maps
+    folder (`VACUUM_MAPS_DIR`); the default map when omitted."""
+    seed: int = Field(0, ge=0, le=MAX_SEED)
     pipeline: bool = True
     """Run the detection + recovery pipeline; off gives the baseline that only cleans."""
     replan: bool = True
     """Replan the coverage route over what is still dirty after each recovery."""
-    planner: str | None = None
+    planner: str | None = Field(None, max_length=NAME_CHARS)
     speed: SpeedValue | None = None
     """Multiple of real time, or "max"; the server's default when omitted."""
 
@@ -241,7 +263,7 @@ class AnomalyRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    type: str
+    type: str = Field(max_length=NAME_CHARS)
     """An anomaly kind's name (GET /api/anomaly-kinds)."""
     cell: CellModel | None = None
     start: CellModel | None = None
@@ -263,8 +285,8 @@ class DetectionRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    cause: str
-    cells: list[CellModel] | None = None
+    cause: str = Field(max_length=NAME_CHARS)
+    cells: list[CellModel] | None = Field(None, max_length=MAX_REQUEST_CELLS)
     """Cells the detection points at; the robot's cell when omitted."""
 
 

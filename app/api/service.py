@@ -31,7 +31,14 @@ from app.config import Settings, Speed
 from app.maps import Doorway, GridMap, MapError
 from app.pipeline.events import Event, EventBus
 from app.pipeline.recovery.fmea import FmeaTable
-from app.runtime import Run, RunSnapshot, RunState
+from app.quoting import quote
+from app.runtime import (
+    InterventionAlreadyAcknowledged,
+    InterventionNotFound,
+    Run,
+    RunSnapshot,
+    RunState,
+)
 from app.runtime.build import load_run_fmea
 from app.scenario import Scenario, ScenarioError
 from app.view import SceneFrame, frame_from_snapshot
@@ -185,7 +192,7 @@ class RunService:
         with self._lock:
             record = self._records.get(run_id)
         if record is None:
-            raise NotFound(f"run_id: no run with id {run_id!r}", field="run_id")
+            raise NotFound(f"run_id: no run with id {quote(run_id)}", field="run_id")
         return self._summary(record)
 
     def current_state(self) -> tuple[str | None, str | None]:
@@ -250,9 +257,9 @@ class RunService:
         record = self._require(live=True)
         kind = ANOMALY_KINDS.get(request.type)
         if kind is None:
+            known = ", ".join(ANOMALY_KINDS)
             raise InvalidInput(
-                f"type: unknown anomaly type {request.type!r} (known: {', '.join(ANOMALY_KINDS)})",
-                field="type",
+                f"type: unknown anomaly type {quote(request.type)} (known: {known})", field="type"
             )
         wanted = PlacementRequest(
             cell=convert.cell(request.cell),
@@ -286,7 +293,7 @@ class RunService:
         causes = [row.cause for row in self.fmea()]
         if request.cause not in causes:
             raise InvalidInput(
-                f"cause: unknown cause {request.cause!r} (known: {', '.join(causes)})",
+                f"cause: unknown cause {quote(request.cause)} (known: {', '.join(causes)})",
                 field="cause",
             )
         grid, _ = self._grid(record.scenario.map)
@@ -318,14 +325,24 @@ class RunService:
         match = next((i for i in snap.interventions if str(i.id) == intervention_id), None)
         if match is None:
             raise NotFound(
-                f"intervention_id: no intervention {intervention_id!r} in run {record.id}",
+                f"intervention_id: no intervention {quote(intervention_id)} in run {record.id}",
                 field="intervention_id",
             )
         if match.acknowledged:
             raise WrongState(f"intervention {intervention_id} is already acknowledged")
         if record.run.finished:
             raise WrongState(f"run {record.id} has ended; nothing to acknowledge")
-        self._command(record, "ack", match.id)
+        # The check above reads a snapshot; the owner thread is where acknowledgements are
+        # serialised, so of requests racing for one intervention exactly one wins there.
+        try:
+            self._command(record, "ack", match.id)
+        except InterventionAlreadyAcknowledged:
+            raise WrongState(f"intervention {intervention_id} is already acknowledged") from None
+        except InterventionNotFound:
+            raise NotFound(
+                f"intervention_id: no intervention {quote(intervention_id)} in run {record.id}",
+                field="intervention_id",
+            ) from None
         acked = next(i for i in record.run.snapshot.interventions if i.id == match.id)
         return convert.intervention(acked)
 
