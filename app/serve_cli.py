@@ -1,7 +1,9 @@
 """`python -m app serve`: the live server (FastAPI + viser) on the bundled default map.
 
-Binds 127.0.0.1 by default. Ctrl-C stops the run owner, viser and uvicorn within about two
-seconds and exits with status 0.
+Binds 127.0.0.1 by default. Before anything listens, the settings, the default map and the
+FMEA table are checked: a problem stops the command with one line on stderr and exit status 2
+(a server that started without its FMEA table would answer every run with an error). Ctrl-C
+stops the run owner, viser and uvicorn within about two seconds and exits with status 0.
 """
 
 from __future__ import annotations
@@ -10,8 +12,15 @@ import argparse
 import logging
 import sys
 
+from pydantic import ValidationError
+
 from app.config import MAX_SPEED, MIN_SPEED, Settings, Speed
 from app.maps import MapError, bundled_map_names, load_map
+from app.pipeline.recovery.fmea import FmeaError
+from app.runtime.build import load_run_fmea
+
+LOG_LINE_CHARS = 300
+"""Longest log line written: a log repeats at most this much of anything a client sent."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -21,20 +30,29 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Serve the dashboard (http://HOST:PORT/), the REST API (/api, docs at /docs) "
         "and the viser 3D view. Settings may also come from VACUUM_* environment variables.",
     )
-    defaults = Settings()
+    try:
+        defaults: Settings | None = Settings()
+    except ValidationError:
+        # A bad VACUUM_* variable is reported by `run`, in one line, not while parsing: with no
+        # defaults here, `run` leaves every setting to the environment it fails on.
+        defaults = None
+
+    def default(name: str) -> object:
+        return getattr(defaults, name) if defaults is not None else None
+
     p.add_argument(
         "--map",
-        default=defaults.map,
+        default=default("map"),
         metavar="NAME",
         help=f"map loaded at start: {', '.join(bundled_map_names())} or a path",
     )
-    p.add_argument("--host", default=defaults.host)
-    p.add_argument("--port", type=int, default=defaults.port)
-    p.add_argument("--viser-port", type=int, default=defaults.viser_port)
+    p.add_argument("--host", default=default("host"))
+    p.add_argument("--port", type=int, default=default("port"))
+    p.add_argument("--viser-port", type=int, default=default("viser_port"))
     p.add_argument(
         "--speed",
         type=_speed,
-        default=defaults.speed,
+        default=default("speed"),
         metavar="X",
         help=f"pace of runs: {MIN_SPEED:g}..{MAX_SPEED:g} x real time, or max",
     )
@@ -53,31 +71,82 @@ def _speed(text: str) -> Speed:
     return value
 
 
-def run(args: argparse.Namespace) -> int:
+def preflight(settings: Settings) -> str | None:
+    """Why the server cannot start with `settings`, in one sentence, or None."""
     try:
-        load_map(args.map)  # fail here with a clear message rather than inside the lifespan
-    except MapError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        load_map(settings.map)
+    except (MapError, OSError, ValueError) as exc:
+        return f"--map: {exc}"
+    if settings.maps_dir is not None and not settings.maps_dir.is_dir():
+        return f"VACUUM_MAPS_DIR: {settings.maps_dir} is not a folder"
+    try:
+        load_run_fmea(settings.fmea_path)
+    except (FmeaError, OSError, ValueError) as exc:
+        return f"FMEA table (VACUUM_FMEA_PATH): {exc}"
+    return None
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+def _settings_problem(exc: ValidationError) -> str:
+    first = exc.errors()[0]
+    name = ".".join(str(p) for p in first.get("loc", ())) or "settings"
+    return f"setting {name} (VACUUM_{name.upper()}): {first.get('msg', 'invalid value')}"
+
+
+class BoundedFormatter(logging.Formatter):
+    """Cuts every line of a record (a traceback's too) to `LOG_LINE_CHARS` characters."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        lines = super().format(record).splitlines()
+        return "\n".join(
+            ln if len(ln) <= LOG_LINE_CHARS else f"{ln[:LOG_LINE_CHARS]}... ({len(ln)} chars)"
+            for ln in lines
+        )
+
+
+def configure_logging() -> None:
+    """One handler on the root logger, bounded lines; uvicorn's loggers propagate to it."""
+    handler = logging.StreamHandler()
+    handler.setFormatter(BoundedFormatter("%(levelname)s %(name)s: %(message)s"))
+    root = logging.getLogger()
+    root.handlers[:] = [handler]
+    root.setLevel(logging.INFO)
+
+
+def run(args: argparse.Namespace) -> int:
+    given = {
+        "map": args.map,
+        "host": args.host,
+        "port": args.port,
+        "viser_port": args.viser_port,
+        "speed": args.speed,
+    }
+    try:
+        settings = Settings(**{k: v for k, v in given.items() if v is not None})
+    except ValidationError as exc:
+        print(f"error: {_one_line(_settings_problem(exc))}", file=sys.stderr)
         return 2
-    settings = Settings(
-        map=args.map,
-        host=args.host,
-        port=args.port,
-        viser_port=args.viser_port,
-        speed=args.speed,
-    )
+    problem = preflight(settings)
+    if problem is not None:
+        print(f"error: {_one_line(problem)}", file=sys.stderr)
+        return 2
     import uvicorn
 
     from app.api.app import create_app
 
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    configure_logging()
     print(f"dashboard: http://{settings.host}:{settings.port}/  (API docs at /docs)")
-    # A short graceful timeout: open websockets must not hold Ctrl-C past ~2 s.
+    # A short graceful timeout: open websockets must not hold Ctrl-C past ~2 s. No log config
+    # of uvicorn's own: its records go through the bounded root handler.
     uvicorn.run(
         create_app(settings),
         host=settings.host,
         port=settings.port,
         log_level="warning",
+        log_config=None,
         timeout_graceful_shutdown=1,
     )
     return 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import signal
 import socket
 import subprocess
@@ -91,3 +92,84 @@ def test_ctrl_c_stops_api_and_viser_without_a_traceback():
             proc.kill()
     assert proc.returncode == 0, err
     assert "Traceback" not in err
+
+
+@pytest.fixture
+def no_server(monkeypatch):
+    """Fail, rather than serve for ever, if `serve` gets as far as starting uvicorn."""
+    import uvicorn
+
+    def started(*args, **kwargs):
+        raise AssertionError("serve started the server")
+
+    monkeypatch.setattr(uvicorn, "run", started)
+
+
+def one_line_error(capsys) -> str:
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.startswith("error: "), err
+    assert err.count("\n") == 1, err
+    return err
+
+
+@pytest.mark.parametrize(
+    ("content", "words"),
+    [
+        (b'{"rows": [', "not valid JSON"),
+        (b"\xff\xfe{}", "not UTF-8"),
+        (b'{"rows": [{"cause": "cable"}]}', "FMEA"),
+        (None, "cannot read"),  # a folder where the file belongs
+    ],
+)
+def test_a_malformed_fmea_table_stops_serve_with_one_line_and_status_2(
+    tmp_path, monkeypatch, capsys, no_server, content, words
+):
+    path = tmp_path / "fmea.json"
+    if content is None:
+        path.mkdir()
+    else:
+        path.write_bytes(content)
+    monkeypatch.setenv("VACUUM_FMEA_PATH", str(path))
+    args = parse("--map", str(ROOT / "tests/api/two_rooms.txt"), "--port", str(free_port()))
+    assert args.func(args) == 2
+    assert words in one_line_error(capsys)
+
+
+@pytest.mark.parametrize(
+    ("make", "words"),
+    [
+        (lambda p: (p / "latin1.txt").write_bytes(b"#D\xe9\n") and p / "latin1.txt", "UTF-8"),
+        (lambda p: (p / "x.txt").mkdir() or p / "x.txt", "folder"),
+        (lambda p: p / ("n" * 300 + ".txt"), "too long"),
+        (lambda p: (p / "m.yaml").write_text("image: [\nsecret line\n") and p / "m.yaml", "YAML"),
+    ],
+)
+def test_a_bad_map_stops_serve_with_one_line_and_status_2(tmp_path, capsys, no_server, make, words):
+    args = parse("--map", str(make(tmp_path)))
+    assert args.func(args) == 2
+    err = one_line_error(capsys)
+    assert words in err and "secret" not in err
+
+
+def test_a_bad_setting_stops_serve_with_one_line_naming_its_variable(
+    monkeypatch, capsys, no_server
+):
+    monkeypatch.setenv("VACUUM_PORT", "eighty")
+    args = parse()
+    assert args.func(args) == 2
+    assert "VACUUM_PORT" in one_line_error(capsys)
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
+def test_the_app_does_not_start_without_its_fmea_table(tmp_path, serve, settings_for_tests):
+    bad = tmp_path / "fmea.json"
+    bad.write_text("{")
+    with pytest.raises(RuntimeError, match="exited during start-up"):
+        with serve(settings_for_tests(fmea_path=bad)):
+            pass
+
+
+def test_log_lines_are_cut_to_a_short_prefix():
+    record = logging.LogRecord("app", logging.ERROR, __file__, 1, "map %s", ("m" * 10**6,), None)
+    text = serve_cli.BoundedFormatter("%(message)s").format(record)
+    assert len(text) < serve_cli.LOG_LINE_CHARS + 40 and "(1000004 chars)" in text
