@@ -7,11 +7,12 @@ global). Environment variables use the prefix ``VACUUM_``, e.g. ``VACUUM_PORT=90
 
 from __future__ import annotations
 
+import ipaddress
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import Field
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
@@ -28,10 +29,21 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="VACUUM_", extra="ignore")
 
     host: str = "127.0.0.1"
-    """Interface the REST API binds to; loopback by default (the API has no authentication)."""
+    """Interface the REST API binds to; loopback by default. Any other address needs
+    `api_token` (see app.api.security)."""
     port: int = Field(8000, ge=0, le=65535)
     """REST API port (0 = any free port)."""
+    api_token: SecretStr | None = None
+    """When set, every request but the dashboard's page, its assets and /api/health needs
+    `Authorization: Bearer <token>` (the websocket: `?token=`). At least 16 characters."""
+    allowed_hosts: Annotated[list[str], NoDecode] = []
+    """Host names clients may reach the server by, beyond the loopback names and the bind
+    address (comma-separated in VACUUM_ALLOWED_HOSTS); needed when binding 0.0.0.0."""
+    max_body_bytes: int = Field(64 * 1024, ge=1024)
+    """Largest request body accepted (413 beyond)."""
     viser_host: str = "127.0.0.1"
+    """Interface viser binds to. Viser has no authentication: loopback unless the operator
+    wants the 3D view visible to the network."""
     viser_port: int = Field(8080, ge=0, le=65535)
     """Port asked of viser; it silently takes the next free one when busy, so the server reads
     the real port back and reports it in /api/health."""
@@ -58,3 +70,32 @@ class Settings(BaseSettings):
     fmea_path: Path = REPO_ROOT / "fmea.json"
     command_timeout_s: float = Field(10.0, gt=0)
     """How long a REST handler waits for the run owner to carry out a command."""
+
+    @field_validator("api_token", mode="before")
+    @classmethod
+    def _empty_token_is_none(cls, value: object) -> object:
+        return None if value == "" else value
+
+    @field_validator("allowed_hosts", mode="before")
+    @classmethod
+    def _split_hosts(cls, value: object) -> object:
+        if isinstance(value, str):
+            value = value.split(",")
+        if not isinstance(value, list):
+            return value
+        return [_host_name(str(item)) for item in value if str(item).strip()]
+
+
+def _host_name(text: str) -> str:
+    """A Host header's name for an allowed host: lower case, an IPv6 address in brackets."""
+    name = text.strip().lower()
+    try:
+        ipaddress.IPv6Address(name)
+        return f"[{name}]"
+    except ValueError:
+        pass
+    if ":" in name.strip("[]") and not name.startswith("["):
+        raise ValueError(f"{name!r}: give host names without a port")
+    if "*" in name and name != "*" and not (name.startswith("*.") and "*" not in name[1:]):
+        raise ValueError(f"{name!r}: a wildcard is only '*' or '*.domain'")
+    return name

@@ -14,6 +14,7 @@ import sys
 
 from pydantic import ValidationError
 
+from app.api.security import exposure_problem
 from app.config import MAX_SPEED, MIN_SPEED, Settings, Speed
 from app.maps import MapError, bundled_map_names, load_map
 from app.pipeline.recovery.fmea import FmeaError
@@ -48,6 +49,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--host", default=default("host"))
     p.add_argument("--port", type=int, default=default("port"))
+    p.add_argument(
+        "--viser-host",
+        default=default("viser_host"),
+        help="interface of the 3D view; viser has no authentication, so keep loopback unless "
+        "the network may watch",
+    )
     p.add_argument("--viser-port", type=int, default=default("viser_port"))
     p.add_argument(
         "--speed",
@@ -77,6 +84,9 @@ def preflight(settings: Settings) -> str | None:
         load_map(settings.map)
     except (MapError, OSError, ValueError) as exc:
         return f"--map: {exc}"
+    exposure = exposure_problem(settings)
+    if exposure is not None:
+        return exposure
     if settings.maps_dir is not None and not settings.maps_dir.is_dir():
         return f"VACUUM_MAPS_DIR: {settings.maps_dir} is not a folder"
     try:
@@ -121,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
         "map": args.map,
         "host": args.host,
         "port": args.port,
+        "viser_host": args.viser_host,
         "viser_port": args.viser_port,
         "speed": args.speed,
     }

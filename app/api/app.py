@@ -2,8 +2,9 @@
 
 `create_app(settings)` builds the whole server; the lifespan starts the run service (its owner
 thread, with the default map loaded and idle), the viser view and the websocket fan-out, and
-stops them in reverse order. Tests pass their own `Settings` (free ports, a small map, no
-viewer) and may pass a ready service.
+stops them in reverse order. The request guards of `app.api.security` stand in front of every
+route. Tests pass their own `Settings` (free ports, a small map, no viewer) and may pass a
+ready service.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from fastapi.staticfiles import StaticFiles
 
 from app.api import routes, websocket
 from app.api.errors import install_error_handlers
+from app.api.security import HostGuard, RequestGuard, exposure_problem, is_loopback, served_hosts
 from app.api.service import RunService
 from app.api.websocket import EventHub
 from app.config import Settings
@@ -25,8 +27,12 @@ log = logging.getLogger(__name__)
 
 
 def create_app(settings: Settings | None = None, *, service: RunService | None = None) -> FastAPI:
-    """Build the server. `service` defaults to a `RunService(settings)`; the app owns it."""
+    """Build the server. `service` defaults to a `RunService(settings)`; the app owns it.
+    Raises ValueError for settings that would expose the API (see `exposure_problem`)."""
     settings = settings or Settings()
+    problem = exposure_problem(settings)
+    if problem is not None:
+        raise ValueError(problem)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -36,6 +42,13 @@ def create_app(settings: Settings | None = None, *, service: RunService | None =
         view = None
         if settings.viewer:
             from app.view import SceneView
+
+            if not is_loopback(settings.viser_host):
+                log.warning(
+                    "the 3D view (viser) listens on %s without authentication: anyone who "
+                    "reaches it sees the runs",
+                    settings.viser_host,
+                )
 
             view = SceneView(
                 run_service.scene_frame,
@@ -64,6 +77,10 @@ def create_app(settings: Settings | None = None, *, service: RunService | None =
     )
     app.state.settings = settings
     install_error_handlers(app)
+    token = settings.api_token.get_secret_value() if settings.api_token is not None else None
+    # Added last is outermost: the Host check runs first.
+    app.add_middleware(RequestGuard, token=token, max_body_bytes=settings.max_body_bytes)
+    app.add_middleware(HostGuard, allowed_hosts=served_hosts(settings))
     app.include_router(routes.router)
     app.include_router(websocket.router)
     if settings.static_dir.is_dir():

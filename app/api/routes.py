@@ -12,6 +12,7 @@ from fastapi import APIRouter, Request
 
 from app.api import schemas as s
 from app.api.deps import ServiceDep, SettingsDep
+from app.api.security import is_loopback
 
 router = APIRouter(prefix="/api")
 
@@ -42,6 +43,8 @@ def health(request: Request, service: ServiceDep, settings: SettingsDep) -> s.He
         version=_version(),
         map=service.default_map_name,
         viser_port=view.port if view is not None else None,
+        viser_loopback=is_loopback(settings.viser_host),
+        auth=settings.api_token is not None,
         run_id=run_id,
         state=state,
     )

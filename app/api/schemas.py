@@ -65,6 +65,10 @@ class Health(BaseModel):
     """The default map's name, as /api/maps lists it."""
     viser_port: int | None
     """The port viser really listens on (it moves to the next one when the asked one is busy)."""
+    viser_loopback: bool
+    """Viser listens on a loopback address only: a browser on another machine cannot show it."""
+    auth: bool
+    """The API needs `Authorization: Bearer <token>` (VACUUM_API_TOKEN is set)."""
     run_id: str | None
     state: str | None
 

@@ -7,6 +7,7 @@ Starlette's own refusals (unknown path, wrong method) that lacked the `field` ke
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -115,3 +116,35 @@ def test_racing_acknowledgements_of_one_intervention_one_wins_the_rest_409(
     ]
     for lost in (a for a in answers if a.status_code == 409):
         assert "already acknowledged" in assert_shape(lost, 409)["detail"]
+
+
+class _Collect(logging.Handler):
+    def __init__(self) -> None:
+        super().__init__(logging.DEBUG)
+        self.texts: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.texts.append(logging.Formatter().format(record))
+
+
+@pytest.fixture
+def server_log():
+    """Every record the server logs while the test runs (uvicorn's loggers do not propagate)."""
+    collect = _Collect()
+    loggers = [logging.getLogger(), logging.getLogger("uvicorn")]
+    for logger in loggers:
+        logger.addHandler(collect)
+    yield collect.texts
+    for logger in loggers:
+        logger.removeHandler(collect)
+
+
+def test_huge_inputs_reach_neither_the_answer_nor_the_log(client, server_log):
+    for size in (20 * 2**20, 60_000):
+        body = {"map": "m" * size}
+        answer = client.post("/api/runs", json=body)
+        assert answer.status_code in (413, 422) and len(answer.content) < 1000, answer.text[:200]
+        answer = client.post("/api/runs", json={"map": "m" * 1000 + ".txt"})
+        assert answer.status_code == 422 and len(answer.content) < 1000, answer.text[:200]
+    assert all(len(text) < 5000 for text in server_log), [t[:200] for t in server_log]
+    assert not any("m" * 200 in text for text in server_log)
