@@ -1,5 +1,7 @@
 // The live event stream (WS /api/events). It reconnects with a doubling back-off (0.5-8 s) so
-// a restarted server is picked up again without a reload.
+// a restarted server is picked up again without a reload. A browser cannot set headers on a
+// websocket, so the API token (when the server wants one) goes as the `token` query parameter.
+import { apiToken } from "./api.js";
 
 const MIN_BACKOFF_MS = 500;
 const MAX_BACKOFF_MS = 8000;
@@ -9,7 +11,9 @@ export function connectEvents({ onEvent, onStatus }) {
   let backoff = MIN_BACKOFF_MS;
   const open = () => {
     const proto = location.protocol === "https:" ? "wss" : "ws";
-    const ws = new WebSocket(`${proto}://${location.host}/api/events`);
+    const token = apiToken();
+    const query = token ? `?token=${encodeURIComponent(token)}` : "";
+    const ws = new WebSocket(`${proto}://${location.host}/api/events${query}`);
     ws.onopen = () => {
       backoff = MIN_BACKOFF_MS;
       onStatus(true);

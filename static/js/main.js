@@ -1,7 +1,7 @@
 // Dashboard of the vacuum recovery lab: loads what the page needs from the REST API, then
 // keeps it live from the event stream (WS /api/events). Plain ES modules, no build step and
 // no outside assets; the 3D view is viser's own page in an iframe.
-import { api } from "./api.js";
+import { api, apiToken, askToken } from "./api.js";
 import { renderBanner, wireBanner } from "./banner.js";
 import { buildDetection, renderDetection } from "./detection.js";
 import { connectEvents } from "./events.js";
@@ -27,9 +27,11 @@ function onEvent(event) {
 }
 
 async function boot() {
-  const [health, maps, fmea, kinds] = await Promise.all([
-    api("GET", "/api/health"), api("GET", "/api/maps"), api("GET", "/api/fmea"),
-    api("GET", "/api/anomaly-kinds"),
+  // Health needs no token and says whether the rest does: ask for it before the first refusal.
+  const health = await api("GET", "/api/health");
+  if (health.auth && !apiToken()) askToken();
+  const [maps, fmea, kinds] = await Promise.all([
+    api("GET", "/api/maps"), api("GET", "/api/fmea"), api("GET", "/api/anomaly-kinds"),
   ]);
   for (const m of maps) store.maps.set(m.name, m);
   store.mapName = health.map;
@@ -39,7 +41,7 @@ async function boot() {
   buildDetection(fmea);
   buildTools(kinds);
   wireBanner();
-  showViewer(health.viser_port);
+  showViewer(health.viser_port, health.viser_loopback);
   for (const render of [renderStatus, renderRun, renderTools, renderDetection, renderBanner, drawMap]) {
     subscribe(render);
   }

@@ -19,26 +19,21 @@ from __future__ import annotations
 
 import json
 import shutil
-import socket
-import threading
-import time
-from pathlib import Path
 
 import httpx
 import pytest
-import uvicorn
-
-from app.api.app import create_app
-from app.config import Settings
 
 playwright = pytest.importorskip("playwright.sync_api")
 
 CHROMIUM = "/usr/bin/chromium"
+LAN_NAME = "vacuum-lab.test"
+TOKEN = "correct-horse-battery-staple"
 FLAGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    # A name for this machine that is not a loopback name: the page as another machine sees it.
+    f"--host-resolver-rules=MAP {LAN_NAME} 127.0.0.1",
 ]  # fmt: skip
-TEST_MAP = Path(__file__).parent.parent / "api" / "two_rooms.txt"
 COVERAGE_TREE = "vacuum_coverage"
 
 pytestmark = pytest.mark.skipif(
@@ -46,36 +41,11 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.fixture(scope="module")
-def base_url():
-    settings = Settings(
-        map=str(TEST_MAP), speed=5.0, viser_port=free_port(), scene_hz=4.0, snapshot_hz=8.0
-    )
-    port = free_port()
-    server = uvicorn.Server(
-        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
-    )
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    base = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 30
-    while True:
-        try:
-            if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
-                break
-        except httpx.HTTPError:
-            if time.monotonic() > deadline:
-                raise
-        time.sleep(0.05)
-    yield base
-    server.should_exit = True
-    thread.join(timeout=10)
+def base_url(serve, settings_for_tests):
+    settings = settings_for_tests(speed=5.0, viewer=True, scene_hz=4.0, snapshot_hz=8.0)
+    with serve(settings) as base:
+        yield base
 
 
 @pytest.fixture(scope="module")
@@ -481,4 +451,55 @@ def test_kinds_it_has_never_seen_get_working_tools(browser, base_url, kinds):
         ]
         assert watch.problems == []
     finally:
+        page.close()
+
+
+# Built tools, the event stream up and the map drawn (the 3D view aside).
+LOADED = """() =>
+    document.querySelectorAll('#tools [data-kind]').length > 0
+    && document.querySelector('#conn').dataset.ok === 'true'
+    && document.querySelector('#map-canvas').height > 0"""
+
+
+def test_the_page_asks_for_the_api_token_once_per_tab(browser, serve, settings_for_tests):
+    with serve(settings_for_tests(api_token=TOKEN, speed=5.0)) as base:
+        page = browser.new_page()
+        watch = Watch(page)
+        asked: list[str] = []
+        page.on("dialog", lambda d: (asked.append(d.message), d.accept(TOKEN)))
+        page.goto(base + "/")
+        page.wait_for_function(LOADED, timeout=20000)
+        assert len(asked) == 1 and "VACUUM_API_TOKEN" in asked[0]
+        assert watch.problems == []  # asked before the first refusal: no 401 at all
+        page.reload()
+        page.wait_for_function(LOADED, timeout=20000)
+        assert len(asked) == 1  # the tab kept it
+        start_run(page, "5")  # writes carry it too
+        page.close()
+
+        # Another tab asks again; a wrong answer is refused and asked for once more.
+        other = browser.new_page()
+        answers = iter(["not-the-token", TOKEN])
+        asked.clear()
+        other.on("dialog", lambda d: (asked.append(d.message), d.accept(next(answers))))
+        other.goto(base + "/")
+        other.wait_for_function(LOADED, timeout=20000)
+        assert len(asked) == 2 and "refused" in asked[1]
+        other.close()
+
+
+def test_the_3d_view_on_loopback_is_not_framed_for_another_machine(
+    browser, serve, settings_for_tests
+):
+    settings = settings_for_tests(viewer=True, allowed_hosts=[LAN_NAME], scene_hz=4.0)
+    with serve(settings) as base:
+        port = base.rsplit(":", 1)[1]
+        page = browser.new_page()
+        watch = Watch(page)
+        page.goto(f"http://{LAN_NAME}:{port}/")
+        page.wait_for_function(LOADED, timeout=20000)
+        note = page.locator("#viser-wait")
+        assert "loopback only" in note.text_content() and note.is_visible()
+        assert page.locator("#viser").get_attribute("src") is None
+        assert watch.problems == []
         page.close()
