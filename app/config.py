@@ -71,6 +71,13 @@ class Settings(BaseSettings):
     command_timeout_s: float = Field(10.0, gt=0)
     """How long a REST handler waits for the run owner to carry out a command."""
 
+    max_anomalies: int = Field(20, ge=1, le=1000)
+    """Most anomalies a run holds in the world at once (placing one more answers 409)."""
+    max_ws_clients: int = Field(50, ge=1, le=10_000)
+    """Most websocket clients at once; one more is closed with code 1013 (try again later)."""
+    ws_queue_bytes: int = Field(1024 * 1024, ge=64 * 1024)
+    """Bytes of messages queued for one websocket client before its oldest are dropped."""
+
     @field_validator("api_token", mode="before")
     @classmethod
     def _empty_token_is_none(cls, value: object) -> object:

@@ -10,7 +10,7 @@ pure: a map, cells and numbers in, cells and numbers out.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
@@ -193,6 +193,24 @@ class AnomalyKind:
             f"type: the server cannot place a {self.name} by itself; give its position",
             field="type",
         )
+
+    def route_candidates(
+        self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
+    ) -> Iterator[Placement]:
+        """Every placement ahead on `route`, the best first: the run takes the first whose
+        covered cells no other anomaly holds, so automatic placement never stacks. A kind
+        that knows only one place offers `place_on_route`'s (the default); either raises
+        PlacementError (field "type") when there is none at all."""
+        yield self.place_on_route(ctx, route, at_s=at_s)
+
+    def request_field_of(self, request: PlacementRequest, cell: Cell) -> str:
+        """The request field to name for `cell`, one of the cells a placement covers: the
+        field that gave that cell, else the first field given, else "type"."""
+        given = request.given()
+        for name in given:
+            if getattr(request, name) == tuple(cell):
+                return name
+        return given[0] if given else "type"
 
     def check_request(self, request: PlacementRequest) -> None:
         """Refuse request fields that do not fit the kind's placement mode."""

@@ -6,7 +6,7 @@ moves with the physics (the robot pushes it), so its live vertices say where it 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -146,6 +146,19 @@ class CableKind(AnomalyKind):
         self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
     ) -> Placement:
         cells, index = cable_ahead(ctx.grid, route, robot_cell=route[0])
+        return self._on_route(cells, index, at_s)
+
+    def route_candidates(
+        self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
+    ) -> Iterator[Placement]:
+        found = False
+        for cells, index in cables_ahead(ctx.grid, route, robot_cell=route[0]):
+            found = True
+            yield self._on_route(cells, index, at_s)
+        if not found:
+            raise _no_stretch_ahead()
+
+    def _on_route(self, cells: tuple[Cell, ...], index: int, at_s: float | None) -> Placement:
         return Placement(
             AnomalyEntry.make(self.name, cells, at_s=at_s),
             cells,
@@ -183,6 +196,23 @@ def cable_ahead(
     The cable lies perpendicular to the route through the chosen cell and reaches up to
     `half_length` cells to each side (fewer where a wall or the dock is in the way).
     """
+    for cells, index in cables_ahead(
+        grid, route, robot_cell=robot_cell, first=first, last=last, half_length=half_length
+    ):
+        return cells, index
+    raise _no_stretch_ahead()
+
+
+def cables_ahead(
+    grid: GridMap,
+    route: Sequence[Cell],
+    *,
+    robot_cell: Cell,
+    first: int = 3,
+    last: int = 8,
+    half_length: int = 2,
+) -> Iterator[tuple[tuple[Cell, ...], int]]:
+    """Every cable `cable_ahead` could lay, nearest first."""
     blocked = {tuple(grid.dock), tuple(robot_cell)}
     for i in range(first, min(last, len(route) - 2) + 1):
         prev, cell, nxt = route[i - 1], route[i], route[i + 1]
@@ -201,8 +231,11 @@ def cable_ahead(
                 else:
                     cells.append(n)
         if len(cells) >= CABLE_MIN_CELLS and cell not in blocked:
-            return tuple(cells), i
-    raise PlacementError(
+            yield tuple(cells), i
+
+
+def _no_stretch_ahead() -> PlacementError:
+    return PlacementError(
         "type: no straight stretch of route a few cells ahead to lay a cable across; "
         "give 'start' and 'end' cells",
         field="type",

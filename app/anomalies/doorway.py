@@ -9,7 +9,7 @@ without MuJoCo; app/sim builds the ridge from it.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
@@ -206,11 +206,26 @@ class DoorwayKind(AnomalyKind):
         self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
     ) -> Placement:
         door, index = next_doorway(ctx.grid, ctx.doorways, route)
+        return self._on_route(door, route, index, at_s)
+
+    def route_candidates(
+        self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
+    ) -> Iterator[Placement]:
+        found = False
+        for door, index in doorways_ahead(ctx.grid, ctx.doorways, route):
+            found = True
+            yield self._on_route(door, route, index, at_s)
+        if not found:
+            raise _no_doorway_ahead()
+
+    def _on_route(
+        self, door: Doorway, route: Sequence[Cell], index: int, at_s: float | None
+    ) -> Placement:
         cell = route[index]
         return Placement(
             AnomalyEntry.make(self.name, (cell,), at_s=at_s),
             door.cells,
-            f"next doorway on the route, {index} cells ahead at {list(cell)}",
+            f"doorway on the route, {index} cells ahead at {list(cell)}",
         )
 
     def drawing(self, active: Any) -> Drawing:
@@ -229,6 +244,17 @@ def next_doorway(
     comes back to it later (a coverage route sweeps a two-cell door lane by lane): its threshold
     would lie under the robot.
     """
+    for door, index in doorways_ahead(grid, doorways, route, min_ahead=min_ahead):
+        return door, index
+    raise _no_doorway_ahead()
+
+
+def doorways_ahead(
+    grid: GridMap, doorways: Sequence[Doorway], route: Sequence[Cell], *, min_ahead: int = 2
+) -> Iterator[tuple[Doorway, int]]:
+    """Every doorway the remaining `route` enters `min_ahead` or more cells ahead, once each, in
+    the order the route enters them, with the index of the route cell where it does (the
+    skipping rule is `next_doorway`'s)."""
     near = route[:min_ahead]
 
     def touches_robot(door: Doorway) -> bool:
@@ -242,8 +268,13 @@ def next_doorway(
             continue
         for door in usable:
             if cell in door.cells:
-                return door, i
-    raise PlacementError(
+                usable.remove(door)
+                yield door, i
+                break
+
+
+def _no_doorway_ahead() -> PlacementError:
+    return PlacementError(
         "type: the robot's remaining route crosses no doorway; give a doorway cell in 'cell'",
         field="type",
     )

@@ -59,7 +59,12 @@ def create_app(settings: Settings | None = None, *, service: RunService | None =
             )
             view.start()
         app.state.view = view
-        hub = EventHub(run_service, snapshot_hz=settings.snapshot_hz)
+        hub = EventHub(
+            run_service,
+            snapshot_hz=settings.snapshot_hz,
+            max_clients=settings.max_ws_clients,
+            queue_bytes=settings.ws_queue_bytes,
+        )
         await hub.start()
         app.state.hub = hub
         try:

@@ -281,7 +281,7 @@ class AnomalyPlaced(BaseModel):
     auto_placed: bool
     """True when the server chose where (the request gave only the type)."""
     reason: str
-    """Where and why, in words (e.g. "next doorway on the route, 3 cells ahead")."""
+    """Where and why, in words (e.g. "doorway on the route, 3 cells ahead at [4, 7]")."""
 
 
 class DetectionRequest(BaseModel):

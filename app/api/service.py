@@ -33,6 +33,8 @@ from app.pipeline.events import Event, EventBus
 from app.pipeline.recovery.fmea import FmeaTable
 from app.quoting import quote
 from app.runtime import (
+    AnomalyLimitReached,
+    CellTaken,
     InterventionAlreadyAcknowledged,
     InterventionNotFound,
     Run,
@@ -146,7 +148,13 @@ class RunService:
                 }
             )
             table = self.fmea_table() if request.pipeline else None
-            run = Run(scenario, grid=grid, bus=self.bus, fmea=table)
+            run = Run(
+                scenario,
+                grid=grid,
+                bus=self.bus,
+                fmea=table,
+                max_anomalies=self.settings.max_anomalies,
+            )
         except ScenarioError as exc:
             field_name = "planner" if "planner" in str(exc) else None
             raise InvalidInput(str(exc), field=field_name) from None
@@ -277,6 +285,11 @@ class RunService:
                 where = kind.place(record.run.kinds, wanted)
                 sim_id = self._command(record, "add_anomaly", where.entry, False, where.reason)
                 auto = False
+        except AnomalyLimitReached as exc:
+            raise WrongState(str(exc)) from None
+        except CellTaken as exc:
+            field_name = kind.request_field_of(wanted, exc.cell)
+            raise InvalidInput(f"{field_name}: {exc}", field=field_name) from None
         except PlacementError as exc:
             raise InvalidInput(str(exc), field=exc.field) from None
         except ValueError as exc:  # the simulator refused it and changed nothing

@@ -3,8 +3,10 @@
 One `EventHub` per app fans messages out to every connected client. Events arrive on the run
 owner's thread; the hub hands them to the event loop with `call_soon_threadsafe`, so the owner
 never waits on a socket. Each message is serialised once for all clients, and each client has a
-bounded queue: a client that cannot keep up loses its oldest messages rather than slowing the
-run or the other clients.
+queue bounded in bytes (`VACUUM_WS_QUEUE_BYTES`; a snapshot of a large map weighs far more
+than an event): a client that cannot keep up loses its oldest messages rather than slowing the
+run, the other clients or the server's memory. At most `VACUUM_MAX_WS_CLIENTS` clients are
+served at once; one more is closed with code 1013 (try again later).
 
 Messages are objects with a `type`: "snapshot" (`data` is a RunSnapshot), "hello" (sent on
 connect: the current snapshot or null), "dropped" (`data.count` messages were lost by this
@@ -27,8 +29,8 @@ log = logging.getLogger(__name__)
 
 router = APIRouter()
 
-CLIENT_QUEUE = 2000
-"""Messages buffered per client before its oldest are dropped."""
+TRY_AGAIN_LATER = 1013
+"""Close code for a client over the limit (RFC 6455's registry: try again later)."""
 
 
 class EventSource(Protocol):
@@ -44,24 +46,44 @@ class EventSource(Protocol):
 
 
 class _Client:
-    def __init__(self) -> None:
-        self.queue: asyncio.Queue[str] = asyncio.Queue(maxsize=CLIENT_QUEUE)
+    """One client's queue of serialised messages, at most `max_bytes` of them (the newest
+    message always stays, even when it alone is larger)."""
+
+    def __init__(self, max_bytes: int) -> None:
+        self.queue: asyncio.Queue[str] = asyncio.Queue()
+        self.max_bytes = max_bytes
+        self.queued_bytes = 0
         self.dropped = 0
 
     def offer(self, text: str) -> None:
-        if self.queue.full():
-            with contextlib.suppress(asyncio.QueueEmpty):
-                self.queue.get_nowait()
+        # json.dumps escapes to ASCII, so characters are bytes.
+        while self.queued_bytes + len(text) > self.max_bytes and not self.queue.empty():
+            self.queued_bytes -= len(self.queue.get_nowait())
             self.dropped += 1
         self.queue.put_nowait(text)
+        self.queued_bytes += len(text)
+
+    async def take(self) -> str:
+        text = await self.queue.get()
+        self.queued_bytes -= len(text)
+        return text
 
 
 class EventHub:
     """Fans events and periodic snapshots out to websocket clients (one per app)."""
 
-    def __init__(self, source: EventSource, *, snapshot_hz: float) -> None:
+    def __init__(
+        self,
+        source: EventSource,
+        *,
+        snapshot_hz: float,
+        max_clients: int = 50,
+        queue_bytes: int = 1024 * 1024,
+    ) -> None:
         self._source = source
         self._period = 1.0 / snapshot_hz
+        self._max_clients = max_clients
+        self._queue_bytes = queue_bytes
         self._clients: set[_Client] = set()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._unsubscribe: Callable[[], None] | None = None
@@ -124,7 +146,11 @@ class EventHub:
     # -- one client --------------------------------------------------------------------------
     async def serve(self, websocket: WebSocket) -> None:
         await websocket.accept()
-        client = _Client()
+        if len(self._clients) >= self._max_clients:
+            # Accepted first: a close code can only be sent on an open connection.
+            await websocket.close(code=TRY_AGAIN_LATER, reason="too many clients")
+            return
+        client = _Client(self._queue_bytes)
         self._clients.add(client)
         try:
             hello = self._source.snapshot_message()
@@ -134,7 +160,7 @@ class EventHub:
             assert self._closing is not None, "EventHub.start() was not awaited"
             closing = asyncio.create_task(self._closing.wait())
             while not reader.done() and not closing.done():
-                getter = asyncio.create_task(client.queue.get())
+                getter = asyncio.create_task(client.take())
                 done, _ = await asyncio.wait(
                     {getter, reader, closing}, return_when=asyncio.FIRST_COMPLETED
                 )

@@ -13,8 +13,11 @@ from app.runtime.run import (
     RunState,
     run_scenario,
 )
+from app.runtime.schedule import AnomalyLimitReached, CellTaken
 
 __all__ = [
+    "AnomalyLimitReached",
+    "CellTaken",
     "InterventionAlreadyAcknowledged",
     "InterventionNotFound",
     "Run",

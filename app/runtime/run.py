@@ -80,9 +80,11 @@ class Run:
         fmea: FmeaTable | None = None,
         settings: Settings | None = None,
         wall_clock: Callable[[], float] = time.time,
+        max_anomalies: int | None = None,
     ) -> None:
         """`fmea` is the table the run uses; without it, the one at `settings.fmea_path`
-        (`VACUUM_FMEA_PATH`) is loaded when the pipeline is on."""
+        (`VACUUM_FMEA_PATH`) is loaded when the pipeline is on. `max_anomalies` bounds the
+        anomalies commands may have in the world at once (None: no bound)."""
         self.scenario = scenario
         self.grid = grid if grid is not None else load_map(scenario.map)
         check_against_map(scenario, self.grid)
@@ -116,7 +118,12 @@ class Run:
             oracles=self.detector_bank if scenario.detection == "oracle" else None,
         )
         self.anomalies = LiveAnomalies(
-            self.sim, self.kinds, self.schedule, self.truth, publish=self._publish_event
+            self.sim,
+            self.kinds,
+            self.schedule,
+            self.truth,
+            publish=self._publish_event,
+            max_live=max_anomalies,
         )
         max_sim = scenario.max_sim_s or default_max_sim_s(self.grid, self.follower.desired_speed)
         self.referee = Referee(self.grid, max_sim_s=max_sim, anomaly_cells=self.truth.referee_cells)

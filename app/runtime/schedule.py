@@ -3,6 +3,11 @@
 `AnomalySchedule` is the bookkeeping; `LiveAnomalies` does the owner thread's work on it: it adds
 what is due to the simulator, adds and removes anomalies on command, and tells the oracles and
 the event bus each time.
+
+Anomalies added on command are bounded: at most `max_live` in the world at once, and none on a
+cell another one covers (each kind says which cells it covers), so a client cannot stack
+cables or pile thresholds into one doorway. The checks run on the owner thread, where commands
+are serialised, so two requests racing for one place cannot both win.
 """
 
 from __future__ import annotations
@@ -18,6 +23,22 @@ from app.pipeline.events import AnomalyChanged
 from app.runtime.truth import GroundTruth
 from app.scenario import ScenarioError
 from app.sim.simulator import Simulator
+
+
+class AnomalyLimitReached(RuntimeError):
+    """The run already holds as many anomalies as it may (the API answers 409)."""
+
+
+class CellTaken(ValueError):
+    """A placement covers a cell another anomaly in the world covers (the API answers 422)."""
+
+    def __init__(self, cell: Cell, holder: ScheduledAnomaly) -> None:
+        super().__init__(
+            f"cell {list(cell)} already holds anomaly {holder.sim_id} ({holder.entry.type}); "
+            "anomalies do not stack"
+        )
+        self.cell = cell
+        self.holder = holder
 
 
 class ScheduleState(StrEnum):
@@ -77,6 +98,10 @@ class AnomalySchedule:
     def active(self) -> list[ScheduledAnomaly]:
         return [item for item in self.items if item.state is ScheduleState.ACTIVE]
 
+    def occupied(self) -> dict[Cell, ScheduledAnomaly]:
+        """Every cell an anomaly in the world covers, and that anomaly."""
+        return {cell: item for item in self.active() for cell in item.cells}
+
     def by_sim_id(self, sim_id: int) -> ScheduledAnomaly | None:
         return next((i for i in self.active() if i.sim_id == sim_id), None)
 
@@ -95,9 +120,13 @@ class LiveAnomalies:
         truth: GroundTruth,
         *,
         publish: Callable[..., None],
+        max_live: int | None = None,
     ) -> None:
+        """`max_live` bounds the anomalies in the world that commands may add to (None: no
+        bound, for headless scenarios)."""
         self._sim, self._ctx, self._schedule, self._truth = sim, ctx, schedule, truth
         self._publish = publish
+        self._max_live = max_live
 
     def add_due(self) -> None:
         """Add every scheduled anomaly whose time has come. One that cannot be placed yet (the
@@ -112,10 +141,16 @@ class LiveAnomalies:
                 continue
 
     def add(self, entry: AnomalyEntry, auto_placed: bool = False, reason: str = "") -> int:
-        """Put an anomaly in the world now; returns its sim id. Raises ValueError (the world
-        unchanged) when the simulator refuses it."""
+        """Put an anomaly in the world now; returns its sim id. Raises, the world unchanged,
+        AnomalyLimitReached when the run holds `max_live` already, CellTaken when one of its
+        cells holds another anomaly, and ValueError when the simulator refuses it."""
         if entry.type not in ANOMALY_KINDS:
             raise ValueError(f"unknown anomaly type {entry.type!r}")
+        self._check_limit()
+        taken = self._schedule.occupied()
+        for cell in ANOMALY_KINDS[entry.type].covered_cells(self._ctx, entry):
+            if cell in taken:
+                raise CellTaken(cell, taken[cell])
         item = self._schedule.append(entry)
         item.auto_placed, item.reason = auto_placed, reason
         try:
@@ -125,15 +160,27 @@ class LiveAnomalies:
             raise
 
     def place_on_route(self, kind_name: str, route: Sequence[Cell]) -> tuple[int, Placement]:
-        """Add an anomaly of the kind where `route` (the robot's cell first) meets it soon."""
+        """Add an anomaly of the kind where `route` (the robot's cell first) meets it soon:
+        the kind's first candidate whose cells are free and that the simulator accepts.
+        Raises AnomalyLimitReached, or PlacementError (field "type") when no place is left."""
         kind = ANOMALY_KINDS[kind_name]
-        where = kind.place_on_route(self._ctx, route)
-        try:
-            sim_id = self.add(where.entry, auto_placed=True, reason=where.reason)
-        except ValueError as exc:
-            field = kind.cells_key or "type"
-            raise PlacementError(f"{field}: {exc}", field=field) from None
-        return sim_id, where
+        self._check_limit()
+        taken = self._schedule.occupied()
+        refused: ValueError | None = None
+        for where in kind.route_candidates(self._ctx, route):
+            if any(cell in taken for cell in kind.covered_cells(self._ctx, where.entry)):
+                continue
+            try:
+                return self.add(where.entry, auto_placed=True, reason=where.reason), where
+            except ValueError as exc:  # the simulator refused this place: try the next one
+                refused = exc
+        if refused is not None:
+            raise PlacementError(f"type: {refused}", field="type")
+        raise PlacementError(
+            f"type: every place on the route ahead where a {kind.name} would go already holds "
+            "an anomaly; give a position",
+            field="type",
+        )
 
     def remove(self, sim_id: int) -> None:
         """Take an anomaly out of the world."""
@@ -144,6 +191,14 @@ class LiveAnomalies:
         self._truth.tell_oracles()
         if item is not None:
             self._changed(item, "removed")
+
+    def _check_limit(self) -> None:
+        live = len(self._schedule.active())
+        if self._max_live is not None and live >= self._max_live:
+            raise AnomalyLimitReached(
+                f"the run holds {live} anomalies, the most this server allows at once; "
+                "start a new run to place more"
+            )
 
     def end_righted(self) -> None:
         """Mark ended what setting the robot upright ended (a flip)."""

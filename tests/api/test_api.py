@@ -237,10 +237,10 @@ def test_anomalies_placed_by_cell_and_automatically(client):
     anomalies = {a["id"]: a for a in client.get("/api/runs/current").json()["anomalies"]}
     assert anomalies[door.json()["id"]]["cells"] == DOOR_CELLS
     assert anomalies[placed["id"]]["auto_placed"] is True
-    # The only doorway now has a threshold on it, so the route holds no other doorway.
-    again = client.post("/api/runs/current/anomalies", json={"type": "cable", "start": [1, 2],
-                                                             "end": [1, 3]})  # fmt: skip
-    assert again.status_code == 201 and again.json()["cells"] == [[1, 2], [1, 3]]
+    # A cable by hand, in the other room (clear of the one placed on the route).
+    again = client.post("/api/runs/current/anomalies", json={"type": "cable", "start": [1, 9],
+                                                             "end": [1, 10]})  # fmt: skip
+    assert again.status_code == 201 and again.json()["cells"] == [[1, 9], [1, 10]]
 
 
 # -- detections, interventions, tree ---------------------------------------------------------
