@@ -38,6 +38,7 @@ from app.runtime import (
     InterventionAlreadyAcknowledged,
     InterventionNotFound,
     Run,
+    RunEnded,
     RunSnapshot,
     RunState,
 )
@@ -187,6 +188,8 @@ class RunService:
                 run.submit("stop").result(timeout=self.settings.command_timeout_s)
             except FutureTimeout:
                 log.warning("run %s did not stop within the command timeout", record.id)
+            except RunEnded:
+                record.stopped = False  # it ended on its own first (docked, or failed)
         run.shutdown()
         if record.ended_at is None:
             record.ended_at = time.time()
@@ -228,6 +231,10 @@ class RunService:
             result = future.result(timeout=self.settings.command_timeout_s)
         except FutureTimeout:
             raise WrongState(f"run {record.id} did not answer {name!r} in time") from None
+        except RunEnded:
+            raise WrongState(
+                f"run {record.id} has ended ({self._state(record)}); start a new one"
+            ) from None
         deadline = time.monotonic() + 1.0
         while run.snapshot is before and not run.finished and time.monotonic() < deadline:
             time.sleep(0.001)

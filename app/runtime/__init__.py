@@ -4,6 +4,7 @@ The referee (`app.runtime.referee`) watches the run with ground truth and labels
 the pipeline never sees what it reads.
 """
 
+from app.runtime.owner import RunEnded
 from app.runtime.run import (
     InterventionAlreadyAcknowledged,
     InterventionNotFound,
@@ -21,6 +22,7 @@ __all__ = [
     "InterventionAlreadyAcknowledged",
     "InterventionNotFound",
     "Run",
+    "RunEnded",
     "RunResult",
     "RunSnapshot",
     "RunState",

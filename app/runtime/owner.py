@@ -4,6 +4,11 @@ MuJoCo kills the process when MjData is touched mid-step, so exactly one thread 
 either the caller's (headless, flat out) or an `OwnerThread` paced to speed x real time. Other
 threads `submit()` a command to the `CommandQueue` and wait on the future it returns; the owner
 drains the queue at the start of each tick.
+
+An exception out of a tick (a responder's bug, the physics blowing up) ends the owner thread,
+not the process: it goes to `on_error`, and the run decides what that means (see `Run`). Once
+the owner has stopped, the queue is closed: a command sent then fails at once with RunEnded,
+where it would otherwise wait for an answer that never comes.
 """
 
 from __future__ import annotations
@@ -18,12 +23,18 @@ from typing import Any
 CommandHandler = Callable[..., Any]
 
 
+class RunEnded(RuntimeError):
+    """The run's owner thread has stopped; it carries out no more commands."""
+
+
 class CommandQueue:
     """Named commands other threads submit and the owner thread runs between ticks."""
 
     def __init__(self) -> None:
         self._queue: queue.Queue[tuple[str, tuple[Any, ...], Future[Any]]] = queue.Queue()
         self._handlers: dict[str, CommandHandler] = {}
+        self._lock = threading.Lock()
+        self._closed: Callable[[], Exception] | None = None
 
     def register(self, name: str, handler: CommandHandler) -> None:
         self._handlers[name] = handler
@@ -34,8 +45,27 @@ class CommandQueue:
         if name not in self._handlers:
             future.set_exception(KeyError(f"unknown command {name!r}"))
             return future
-        self._queue.put((name, args, future))
+        with self._lock:
+            if self._closed is not None:
+                future.set_exception(self._closed())
+                return future
+            self._queue.put((name, args, future))
         return future
+
+    def close(self, error: Callable[[], Exception]) -> None:
+        """Refuse every command from now on, and fail those still queued, with `error()` (the
+        first close's error stays)."""
+        with self._lock:
+            if self._closed is None:
+                self._closed = error
+            error = self._closed
+        while True:
+            try:
+                _, _, future = self._queue.get_nowait()
+            except queue.Empty:
+                return
+            if future.set_running_or_notify_cancel():
+                future.set_exception(error())
 
     def drain(self, after_each: Callable[[], None]) -> None:
         """Run every queued command (owner thread only); `after_each` runs before a command's
@@ -52,7 +82,11 @@ class CommandQueue:
             except Exception as exc:  # the caller sees it through the future
                 future.set_exception(exc)
                 continue
-            after_each()
+            try:
+                after_each()
+            except Exception as exc:
+                future.set_exception(exc)
+                raise
             future.set_result(result)
 
 
@@ -67,9 +101,13 @@ class OwnerThread:
         done: Callable[[], bool],
         paused: Callable[[], bool],
         on_exit: Callable[[], None],
+        on_error: Callable[[Exception], None] | None = None,
     ) -> None:
+        """`on_error(exc)` gets an exception a tick raised (the thread then stops; without
+        `on_error` the exception ends the thread as any would); `on_exit` runs last on the
+        thread, whichever way it stopped."""
         self._tick, self._sim_time, self._done = tick, sim_time, done
-        self._paused, self._on_exit = paused, on_exit
+        self._paused, self._on_exit, self._on_error = paused, on_exit, on_error
         self._speed: float | None = None
         self._rebase = False
         self._thread: threading.Thread | None = None
@@ -106,6 +144,16 @@ class OwnerThread:
             self._thread = None
 
     def _main(self) -> None:
+        try:
+            self._step_until_done()
+        except Exception as exc:
+            if self._on_error is None:
+                raise
+            self._on_error(exc)
+        finally:
+            self._on_exit()
+
+    def _step_until_done(self) -> None:
         wall0, sim0 = time.perf_counter(), self._sim_time()
         while not self._stop.is_set() and not self._done():
             if self._rebase:
@@ -120,7 +168,6 @@ class OwnerThread:
             if self._paused():
                 time.sleep(0.01)
                 wall0, sim0 = time.perf_counter(), self._sim_time()
-        self._on_exit()
 
 
 class RateMeter:

@@ -34,6 +34,9 @@ class FailureReason(StrEnum):
     """No progress anywhere else."""
     TIMEOUT = "timeout"
     """The run's sim-time budget ran out while still going."""
+    INTERNAL_ERROR = "internal_error"
+    """The run's own code failed (an exception in its owner thread); the log has the
+    traceback."""
 
 
 @dataclass(frozen=True)

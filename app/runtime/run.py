@@ -14,15 +14,24 @@ sets the velocity); step the physics 25 x 2 ms; let the referee judge from groun
 coverage from the sim's ground-truth pose; publish a snapshot. Detection therefore runs before
 the physics step of its tick and a response starts on the tick of its detection. Coverage and
 `cleaned` are what the robot's centre actually passed (`cell_centre_reached`), never the plan.
+
+A physics state that is no longer finite raises (FloatingPointError) rather than stepping on.
+On the run's own thread, an exception from a tick ends the run in state error with detail
+"internal error: ..." and failure reason `internal_error`, logs the traceback, and leaves the
+last good snapshot in place (the live state may hold NaN); the process and the next run go on.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any
+
+import numpy as np
 
 from app.anomalies import ANOMALY_KINDS, AnomalyEntry, KindContext, Placement
 from app.config import Settings
@@ -37,7 +46,7 @@ from app.pipeline.recovery.controller import ResponderState
 from app.pipeline.recovery.fmea import FmeaTable
 from app.pipeline.recovery.records import Intervention, InterventionError
 from app.runtime.build import build_pipeline, load_run_fmea
-from app.runtime.owner import CommandHandler, CommandQueue, OwnerThread, RateMeter
+from app.runtime.owner import CommandHandler, CommandQueue, OwnerThread, RateMeter, RunEnded
 from app.runtime.referee import FailureReason, Referee, Verdict
 from app.runtime.schedule import AnomalySchedule, LiveAnomalies
 from app.runtime.snapshots import SnapshotBuilder
@@ -45,6 +54,8 @@ from app.runtime.state import RunResult, RunSnapshot, RunState
 from app.runtime.truth import GroundTruth
 from app.scenario import Scenario, check_against_map
 from app.sim.simulator import TIMESTEP, Simulator
+
+log = logging.getLogger(__name__)
 
 STEPS_PER_TICK = round(1.0 / CONTROL_HZ / TIMESTEP)
 """25 physics steps of 2 ms per 50 ms control tick."""
@@ -162,7 +173,8 @@ class Run:
             sim_time=lambda: self.sim.sim_time,
             done=lambda: self.finished,
             paused=lambda: self.state is RunState.PAUSED,
-            on_exit=self._drain_commands,
+            on_exit=self._owner_exited,
+            on_error=self._owner_failed,
         )
         self._rate = RateMeter()
         self._wall_start: float | None = None
@@ -198,6 +210,52 @@ class Run:
 
     def _drain_commands(self) -> None:
         self._commands.drain(after_each=self._publish_snapshot)
+
+    def _owner_exited(self) -> None:
+        self._drain_commands()  # empty after a failure: that closed the queue already
+        self._commands.close(lambda: RunEnded(f"the run has ended ({self.state.value})"))
+
+    def _owner_failed(self, exc: Exception) -> None:
+        """A tick raised on the owner thread: end the run in error, keep the process going."""
+        log.error(
+            "run on %s failed at sim time %.2f s; it ends in error",
+            self.grid.name,
+            self.sim.sim_time,
+            exc_info=exc,
+        )
+        # Commands waiting for this run would wait out their timeout: fail them now.
+        self._commands.close(lambda: RunEnded("the run stopped on an internal error"))
+        message = " ".join(str(exc).split())[:160]
+        detail = f"internal error: {type(exc).__name__}" + (f": {message}" if message else "")
+        previous = self.state
+        self.state, self.detail = RunState.ERROR, detail
+        self.failure_reason = FailureReason.INTERNAL_ERROR
+        # What is left of the run may be what failed: each step is tried on its own.
+        for step in (self.executor.stop, self.sim.stop, self._refresh_records):
+            try:
+                step()
+            except Exception:
+                log.debug("cleaning up the failed run: %s failed too", step, exc_info=True)
+        try:
+            self._publish_event(
+                StateChanged, state=RunState.ERROR.value, previous=previous.value, detail=detail
+            )
+            self._publish_event(
+                RunFinished,
+                success=False,
+                state=RunState.ERROR.value,
+                failure_reason=FailureReason.INTERNAL_ERROR.value,
+                coverage=self.coverage,
+            )
+        except Exception:
+            log.exception("announcing the failed run failed")
+        self.snapshot = dataclasses.replace(
+            self.snapshot,
+            state=RunState.ERROR,
+            detail=detail,
+            failure_reason=FailureReason.INTERNAL_ERROR,
+        )
+        self._finished_event.set()
 
     # -- owner-thread operations -------------------------------------------------------------
 
@@ -251,6 +309,11 @@ class Run:
             self._pipeline_tick()
         self.executor.tick()
         self.sim.step(STEPS_PER_TICK)
+        data = self.sim.data
+        if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
+            raise FloatingPointError(
+                f"the physics state is not finite after sim time {self.sim.sim_time:.2f} s"
+            )
         self.ticks += 1
         self._rate.update(self.sim.sim_time)
         true = self.sim.true_pose()

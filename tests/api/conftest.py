@@ -3,6 +3,10 @@
 `serve(settings)` starts `create_app(settings)` with uvicorn on a free port, waits until
 /api/health answers, yields the base URL and shuts the server down (the lifespan stops the run
 owner and viser). The test map is a small text grid with two rooms joined by a doorway.
+
+`fail_run_tick` and `fail_physics` make the next run's owner thread fail, for the tests of what
+the server does then. They patch the classes for one test only; the server has no fault hook a
+request could reach.
 """
 
 from __future__ import annotations
@@ -15,11 +19,14 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
+import numpy as np
 import pytest
 import uvicorn
 
 from app.api.app import create_app
 from app.config import Settings
+from app.runtime import Run
+from app.sim.simulator import Simulator
 
 TEST_MAP = Path(__file__).parent / "two_rooms.txt"
 
@@ -112,3 +119,48 @@ def settings_for_tests():
 def client(server: str) -> Iterator[httpx.Client]:
     with httpx.Client(base_url=server, timeout=30) as c:
         yield c
+
+
+@pytest.fixture
+def fail_run_tick(monkeypatch):
+    """`fail_run_tick(after, error)`: the next run to tick raises `error` from its tick once it
+    has ticked `after` times (a responder's bug, say); runs after it tick as usual."""
+
+    def arm(after: int, error: Exception) -> None:
+        original = Run.tick
+        victim: list[Run] = []
+
+        def tick(run: Run) -> None:
+            if not victim:
+                victim.append(run)
+            if run is victim[0] and run.ticks >= after:
+                raise error
+            original(run)
+
+        monkeypatch.setattr(Run, "tick", tick)
+
+    return arm
+
+
+@pytest.fixture
+def fail_physics(monkeypatch):
+    """`fail_physics(after)`: the next simulator to step turns its velocities to NaN on its
+    `after`-th step call (one per control tick), as MuJoCo's state does when it blows up; later
+    simulators step as usual."""
+
+    def arm(after: int) -> None:
+        original = Simulator.step
+        victim: list[tuple[Simulator, list[int]]] = []
+
+        def step(sim: Simulator, n: int = 1) -> None:
+            if not victim:
+                victim.append((sim, [0]))
+            original(sim, n)
+            if sim is victim[0][0]:
+                victim[0][1][0] += 1
+                if victim[0][1][0] >= after:
+                    sim.data.qvel[:] = np.nan
+
+        monkeypatch.setattr(Simulator, "step", step)
+
+    return arm

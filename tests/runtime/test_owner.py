@@ -74,3 +74,52 @@ def test_commands_run_in_order_and_report_errors():
     assert isinstance(unknown.exception(), KeyError)
     # The snapshot is published after each command that ran, before its future resolves.
     assert published == [1, 2]
+
+
+def test_an_exception_in_a_tick_goes_to_on_error_and_the_thread_ends_cleanly():
+    ticks: list[int] = []
+    failures: list[Exception] = []
+    exited = threading.Event()
+
+    def tick() -> None:
+        ticks.append(1)
+        if len(ticks) == 3:
+            raise ZeroDivisionError("a responder's bug")
+
+    owner = OwnerThread(
+        tick,
+        sim_time=lambda: 0.05 * len(ticks),
+        done=lambda: False,
+        paused=lambda: False,
+        on_exit=exited.set,
+        on_error=failures.append,
+    )
+    owner.start(None)
+    assert exited.wait(5)
+    owner.stop()
+    assert len(ticks) == 3 and [type(e) for e in failures] == [ZeroDivisionError]
+
+
+def test_a_closed_queue_fails_queued_and_later_commands_at_once():
+    queue = CommandQueue()
+    queue.register("note", lambda: "done")
+    queued = queue.submit("note")
+    queue.close(lambda: RuntimeError("the run has ended"))
+    later = queue.submit("note")
+    for future in (queued, later):
+        assert "ended" in str(future.exception(timeout=0))
+    queue.close(lambda: RuntimeError("closed again"))
+    assert "ended" in str(queue.submit("note").exception(timeout=0))  # the first reason stays
+
+
+def test_a_command_whose_snapshot_fails_reports_it_and_stops_the_drain():
+    queue = CommandQueue()
+    queue.register("note", lambda: "done")
+    future = queue.submit("note")
+
+    def broken_snapshot() -> None:
+        raise FloatingPointError("not finite")
+
+    with pytest.raises(FloatingPointError):
+        queue.drain(after_each=broken_snapshot)
+    assert isinstance(future.exception(timeout=0), FloatingPointError)
