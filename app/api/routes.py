@@ -1,7 +1,8 @@
 """REST routes: each validates its input, calls one method of the run service, returns a schema.
 
 Handlers are plain `def` functions: FastAPI runs them in its thread pool, where blocking on the
-run owner's answer (a future) does not stall the event loop that serves the websockets.
+run owner's answer (a future) does not stall the event loop that serves the websockets. Each
+route lists in OpenAPI every 4xx it can answer, the request guards' (app.api.security) too.
 """
 
 from __future__ import annotations
@@ -17,11 +18,16 @@ from app.api.security import is_loopback
 router = APIRouter(prefix="/api")
 
 _ERRORS = {
-    404: {"model": s.ErrorBody, "description": "Unknown id"},
-    409: {"model": s.ErrorBody, "description": "Not possible in the run's current state"},
-    422: {"model": s.ErrorBody, "description": "Invalid input; `field` names the culprit"},
+    400: "The Host header is not a name this server serves",
+    401: "Missing or wrong API token (only when the server has one: VACUUM_API_TOKEN)",
+    403: "Cross-site request: its Origin is not this server's",
+    404: "Unknown id",
+    409: "Not possible in the run's current state",
+    413: "Request body larger than VACUUM_MAX_BODY_BYTES",
+    415: "Request body that is not application/json",
+    422: "Invalid input; `field` names the culprit",
 }
-"""Documented in OpenAPI on every route; the bodies all have the ErrorBody shape."""
+"""Every 4xx the API answers; the bodies all have the ErrorBody shape."""
 
 
 def _version() -> str:
@@ -31,11 +37,24 @@ def _version() -> str:
         return "0+unknown"
 
 
-def _errors(*codes: int) -> dict:
-    return {code: _ERRORS[code] for code in codes}
+def _errors(*codes: int, write: bool = False, public: bool = False) -> dict:
+    """OpenAPI `responses` for a route: `codes`, the Host check's 400, the token's 401 (unless
+    `public`), and for a `write` (a mutating method) the Origin, size and JSON checks'."""
+    every = {400, *codes}
+    if not public:
+        every.add(401)
+    if write:
+        every |= {403, 413, 415}
+    return {
+        code: {
+            "model": s.ValidationErrorBody if code == 422 else s.ErrorBody,
+            "description": _ERRORS[code],
+        }
+        for code in sorted(every)
+    }
 
 
-@router.get("/health", response_model=s.Health, tags=["meta"])
+@router.get("/health", response_model=s.Health, tags=["meta"], responses=_errors(public=True))
 def health(request: Request, service: ServiceDep, settings: SettingsDep) -> s.Health:
     view = getattr(request.app.state, "view", None)
     run_id, state = service.current_state()
@@ -50,17 +69,22 @@ def health(request: Request, service: ServiceDep, settings: SettingsDep) -> s.He
     )
 
 
-@router.get("/maps", response_model=list[s.MapInfo], tags=["maps"])
+@router.get("/maps", response_model=list[s.MapInfo], tags=["maps"], responses=_errors())
 def maps(service: ServiceDep) -> list[s.MapInfo]:
     return service.maps()
 
 
-@router.get("/fmea", response_model=list[s.FmeaRow], tags=["meta"])
+@router.get("/fmea", response_model=list[s.FmeaRow], tags=["meta"], responses=_errors())
 def fmea(service: ServiceDep) -> list[s.FmeaRow]:
     return service.fmea()
 
 
-@router.get("/anomaly-kinds", response_model=list[s.AnomalyKindInfo], tags=["meta"])
+@router.get(
+    "/anomaly-kinds",
+    response_model=list[s.AnomalyKindInfo],
+    tags=["meta"],
+    responses=_errors(),
+)
 def anomaly_kinds(service: ServiceDep) -> list[s.AnomalyKindInfo]:
     """Every anomaly kind the server knows, and how each is placed."""
     return service.anomaly_kinds()
@@ -68,14 +92,18 @@ def anomaly_kinds(service: ServiceDep) -> list[s.AnomalyKindInfo]:
 
 # -- runs ------------------------------------------------------------------------------------
 @router.post(
-    "/runs", response_model=s.RunSummary, status_code=201, tags=["runs"], responses=_errors(422)
+    "/runs",
+    response_model=s.RunSummary,
+    status_code=201,
+    tags=["runs"],
+    responses=_errors(422, write=True),
 )
 def start_run(body: s.RunRequest, service: ServiceDep) -> s.RunSummary:
     """Start a run; a run still active is stopped first (and listed as stopped)."""
     return service.start_run(body)
 
 
-@router.get("/runs", response_model=list[s.RunSummary], tags=["runs"])
+@router.get("/runs", response_model=list[s.RunSummary], tags=["runs"], responses=_errors())
 def list_runs(service: ServiceDep) -> list[s.RunSummary]:
     return service.list_runs()
 
@@ -88,7 +116,9 @@ def current_run(service: ServiceDep) -> s.RunSnapshot:
     return service.snapshot()
 
 
-@router.get("/runs/{run_id}", response_model=s.RunSummary, tags=["runs"], responses=_errors(404))
+@router.get(
+    "/runs/{run_id}", response_model=s.RunSummary, tags=["runs"], responses=_errors(404, 422)
+)
 def get_run(run_id: str, service: ServiceDep) -> s.RunSummary:
     return service.get_run(run_id)
 
@@ -97,7 +127,7 @@ def get_run(run_id: str, service: ServiceDep) -> s.RunSummary:
     "/runs/current/pause",
     response_model=s.RunSnapshot,
     tags=["current run"],
-    responses=_errors(409),
+    responses=_errors(409, write=True),
 )
 def pause(service: ServiceDep) -> s.RunSnapshot:
     return service.pause()
@@ -107,14 +137,17 @@ def pause(service: ServiceDep) -> s.RunSnapshot:
     "/runs/current/resume",
     response_model=s.RunSnapshot,
     tags=["current run"],
-    responses=_errors(409),
+    responses=_errors(409, write=True),
 )
 def resume(service: ServiceDep) -> s.RunSnapshot:
     return service.resume()
 
 
 @router.post(
-    "/runs/current/stop", response_model=s.RunSnapshot, tags=["current run"], responses=_errors(409)
+    "/runs/current/stop",
+    response_model=s.RunSnapshot,
+    tags=["current run"],
+    responses=_errors(409, write=True),
 )
 def stop(service: ServiceDep) -> s.RunSnapshot:
     return service.stop()
@@ -124,7 +157,7 @@ def stop(service: ServiceDep) -> s.RunSnapshot:
     "/runs/current/speed",
     response_model=s.RunSnapshot,
     tags=["current run"],
-    responses=_errors(409, 422),
+    responses=_errors(409, 422, write=True),
 )
 def set_speed(body: s.SpeedRequest, service: ServiceDep) -> s.RunSnapshot:
     return service.set_speed(body.speed)
@@ -135,7 +168,7 @@ def set_speed(body: s.SpeedRequest, service: ServiceDep) -> s.RunSnapshot:
     response_model=s.AnomalyPlaced,
     status_code=201,
     tags=["current run"],
-    responses=_errors(409, 422),
+    responses=_errors(409, 422, write=True),
 )
 def add_anomaly(body: s.AnomalyRequest, service: ServiceDep) -> s.AnomalyPlaced:
     """Place an anomaly; with only its type it goes where the robot will meet it soon."""
@@ -147,7 +180,7 @@ def add_anomaly(body: s.AnomalyRequest, service: ServiceDep) -> s.AnomalyPlaced:
     response_model=s.DetectionAccepted,
     status_code=202,
     tags=["current run"],
-    responses=_errors(409, 422),
+    responses=_errors(409, 422, write=True),
 )
 def inject_detection(body: s.DetectionRequest, service: ServiceDep) -> s.DetectionAccepted:
     """Inject a detection where a detector's output would enter (fake-detection publisher)."""
@@ -175,7 +208,7 @@ def tree(service: ServiceDep) -> s.TreeInfo:
     "/interventions/{intervention_id}/ack",
     response_model=s.InterventionInfo,
     tags=["current run"],
-    responses=_errors(404, 409),
+    responses=_errors(404, 409, 422, write=True),
 )
 def acknowledge(intervention_id: str, service: ServiceDep) -> s.InterventionInfo:
     """Acknowledge a manual-intervention request (the person has, e.g., set the robot upright)."""

@@ -148,3 +148,19 @@ def test_huge_inputs_reach_neither_the_answer_nor_the_log(client, server_log):
         assert answer.status_code == 422 and len(answer.content) < 1000, answer.text[:200]
     assert all(len(text) < 5000 for text in server_log), [t[:200] for t in server_log]
     assert not any("m" * 200 in text for text in server_log)
+
+
+def test_openapi_lists_every_4xx_of_every_operation_in_the_error_shape(client):
+    spec = client.get("/openapi.json").json()
+    assert "HTTPValidationError" not in spec["components"]["schemas"]
+    for path, operations in spec["paths"].items():
+        for method, operation in operations.items():
+            codes = {int(c) for c in operation["responses"] if c.startswith("4")}
+            wanted = {400} | ({401} if path != "/api/health" else set())
+            if method in ("post", "put", "patch", "delete"):
+                wanted |= {403, 413, 415}
+            assert wanted <= codes, (method, path, sorted(codes))
+            for code in codes:
+                body = operation["responses"][str(code)]["content"]["application/json"]
+                ref = body["schema"]["$ref"].rsplit("/", 1)[1]
+                assert ref == ("ValidationErrorBody" if code == 422 else "ErrorBody"), (path, code)
