@@ -84,7 +84,7 @@ def install_error_handlers(app: FastAPI) -> None:
         )
 
     @app.exception_handler(Exception)
-    async def _server_fault(request: Request, exc: Exception) -> JSONResponse:
+    async def _server_fault(_: Request, exc: Exception) -> JSONResponse:
         # Starlette re-raises after this answer, so the server logs the traceback once.
         return JSONResponse(
             error_body("internal server error; the server log has the details"),
