@@ -9,13 +9,18 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, WithJsonSchema
 
 from app.config import MAX_SPEED, MIN_SPEED
 from app.maps import MAX_MAP_NAME_CHARS
 from app.runtime import RunState
 
-CellModel = tuple[int, int]
+CellModel = Annotated[
+    tuple[int, int],
+    # A pair of integers said without `prefixItems`, which not every OpenAPI tool reads right
+    # (schemathesis sometimes turns it into a draft-4 tuple and rejects its own result).
+    WithJsonSchema({"type": "array", "items": {"type": "integer"}, "minItems": 2, "maxItems": 2}),
+]
 """A grid cell as [row, col]."""
 
 SpeedValue = Annotated[float, Field(ge=MIN_SPEED, le=MAX_SPEED)] | Literal["max"]
