@@ -8,6 +8,7 @@ global). Environment variables use the prefix ``VACUUM_``, e.g. ``VACUUM_PORT=90
 from __future__ import annotations
 
 import ipaddress
+import json
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -87,7 +88,9 @@ class Settings(BaseSettings):
     @classmethod
     def _split_hosts(cls, value: object) -> object:
         if isinstance(value, str):
-            value = value.split(",")
+            # Comma-separated, or a JSON list as pydantic-settings reads other list settings.
+            text = value.strip()
+            value = json.loads(text) if text.startswith("[") else text.split(",")
         if not isinstance(value, list):
             return value
         return [_host_name(str(item)) for item in value if str(item).strip()]

@@ -11,6 +11,7 @@ import socket
 
 import httpx
 import pytest
+from pydantic import ValidationError
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
@@ -71,6 +72,12 @@ def test_served_hosts_are_the_loopback_names_or_the_bind_address():
     assert security.served_hosts(every) == [
         "localhost", "127.0.0.1", "[::1]", "lab.local", "[fe80::1]",
     ]  # fmt: skip
+    assert Settings(allowed_hosts='["Lab.Local", "10.0.0.2"]').allowed_hosts == [
+        "lab.local", "10.0.0.2",
+    ]  # fmt: skip
+    for bad in ("lab.local:8000", "*lab", "a.*.b"):
+        with pytest.raises(ValidationError):
+            Settings(allowed_hosts=bad)
 
 
 # -- Origin and bodies -----------------------------------------------------------------------
