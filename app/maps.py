@@ -306,7 +306,10 @@ def _xy(value: Any, path: Path, key: str, length: tuple[int, ...] = (2,)) -> tup
     if (
         not isinstance(value, list | tuple)
         or len(value) not in length
-        or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+        or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            for v in value
+        )
     ):
         want = " or ".join(str(n) for n in length)
         raise MapError(f"{path}: field '{key}' must be a list of {want} numbers")

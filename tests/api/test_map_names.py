@@ -53,6 +53,8 @@ def maps_dir(tmp_path: Path) -> Path:
     (folder / "peek.yaml").write_text(
         "image: ../outside/floor.png\nresolution: 0.05\norigin: [0, 0]\n"
     )
+    Image.fromarray(np.full((40, 40), 254, dtype=np.uint8)).save(folder / "floor.png")
+    (folder / "nan.yaml").write_text("image: floor.png\nresolution: 0.05\norigin: [.nan, 0]\n")
     os.symlink(outside / "elsewhere.txt", folder / "link.txt")
     return folder
 
@@ -90,6 +92,7 @@ def test_files_under_the_maps_folder_load_and_bad_ones_answer_422(
         assert_refused(post_map(c, "peek.yaml"), "image", "outside the maps folder")
         assert_refused(post_map(c, "missing.txt"), "no such map")
         assert_refused(post_map(c, "bad\x00name.txt"), "not a usable map name")
+        assert_refused(post_map(c, "nan.yaml"), "'origin' must be a list")
         for name in ("broken.yaml", "bad_value.yaml"):
             body = assert_refused(post_map(c, name), name)
             assert SECRET not in body["detail"] and str(maps_dir) not in body["detail"], body
