@@ -9,15 +9,28 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, WithJsonSchema
 
 from app.config import MAX_SPEED, MIN_SPEED
+from app.maps import MAX_MAP_NAME_CHARS
 from app.runtime import RunState
 
-CellModel = tuple[int, int]
+CellModel = Annotated[
+    tuple[int, int],
+    # A pair of integers said without `prefixItems`, which not every OpenAPI tool reads right
+    # (schemathesis sometimes turns it into a draft-4 tuple and rejects its own result).
+    WithJsonSchema({"type": "array", "items": {"type": "integer"}, "minItems": 2, "maxItems": 2}),
+]
 """A grid cell as [row, col]."""
 
 SpeedValue = Annotated[float, Field(ge=MIN_SPEED, le=MAX_SPEED)] | Literal["max"]
+
+NAME_CHARS = 64
+"""Longest name a request may give where a kind, a cause or a planner belongs."""
+MAX_SEED = 2**32 - 1
+"""Seeds are unsigned 32-bit (the simulator's generator refuses negative ones)."""
+MAX_REQUEST_CELLS = 64
+"""Most cells a fake detection may point at."""
 
 
 STOPPED = "stopped"
@@ -42,6 +55,19 @@ class ErrorBody(BaseModel):
     field: str | None = None
 
 
+class ValidationIssue(BaseModel):
+    loc: list[str | int]
+    msg: str
+    type: str
+
+
+class ValidationErrorBody(ErrorBody):
+    """A 422: the ErrorBody, and for a body pydantic rejected, its first errors as pydantic
+    lists them."""
+
+    errors: list[ValidationIssue] = []
+
+
 class Health(BaseModel):
     status: Literal["ok"] = "ok"
     version: str
@@ -49,6 +75,10 @@ class Health(BaseModel):
     """The default map's name, as /api/maps lists it."""
     viser_port: int | None
     """The port viser really listens on (it moves to the next one when the asked one is busy)."""
+    viser_loopback: bool
+    """Viser listens on a loopback address only: a browser on another machine cannot show it."""
+    auth: bool
+    """The API needs `Authorization: Bearer <token>` (VACUUM_API_TOKEN is set)."""
     run_id: str | None
     state: str | None
 
@@ -83,14 +113,15 @@ class RunRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    map: str | None = None
-    """A name from /api/maps, a bundled map name or a path; the default map when omitted."""
-    seed: int = 0
+    map: str | None = Field(None, max_length=MAX_MAP_NAME_CHARS)
+    """A name from /api/maps, a bundled map name, or a path relative to the server's maps
+    folder (`VACUUM_MAPS_DIR`); the default map when omitted."""
+    seed: int = Field(0, ge=0, le=MAX_SEED)
     pipeline: bool = True
     """Run the detection + recovery pipeline; off gives the baseline that only cleans."""
     replan: bool = True
     """Replan the coverage route over what is still dirty after each recovery."""
-    planner: str | None = None
+    planner: str | None = Field(None, max_length=NAME_CHARS)
     speed: SpeedValue | None = None
     """Multiple of real time, or "max"; the server's default when omitted."""
 
@@ -272,7 +303,7 @@ class AnomalyRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    type: str
+    type: str = Field(max_length=NAME_CHARS)
     """An anomaly kind's name (GET /api/anomaly-kinds)."""
     cell: CellModel | None = None
     start: CellModel | None = None
@@ -286,7 +317,7 @@ class AnomalyPlaced(BaseModel):
     auto_placed: bool
     """True when the server chose where (the request gave only the type)."""
     reason: str
-    """Where and why, in words (e.g. "next doorway on the route, 3 cells ahead")."""
+    """Where and why, in words (e.g. "doorway on the route, 3 cells ahead at [4, 7]")."""
 
 
 class DetectionRequest(BaseModel):
@@ -294,8 +325,8 @@ class DetectionRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    cause: str
-    cells: list[CellModel] | None = None
+    cause: str = Field(max_length=NAME_CHARS)
+    cells: list[CellModel] | None = Field(None, max_length=MAX_REQUEST_CELLS)
     """Cells the detection points at; the robot's cell when omitted."""
 
 

@@ -28,11 +28,22 @@ from app.anomalies.base import check_request_cell
 from app.api import convert
 from app.api import schemas as s
 from app.api.errors import InvalidInput, NotFound, WrongState
+from app.api.map_catalog import MapCatalog
 from app.config import Settings, Speed
-from app.maps import Doorway, GridMap, MapError, bundled_map_names, find_doorways, load_map
+from app.maps import Doorway, GridMap, MapError
 from app.pipeline.events import Event, EventBus
-from app.pipeline.recovery.fmea import FmeaError, FmeaTable
-from app.runtime import Run, RunSnapshot, RunState
+from app.pipeline.recovery.fmea import FmeaTable
+from app.quoting import quote
+from app.runtime import (
+    AnomalyLimitReached,
+    CellTaken,
+    InterventionAlreadyAcknowledged,
+    InterventionNotFound,
+    Run,
+    RunEnded,
+    RunSnapshot,
+    RunState,
+)
 from app.runtime.build import load_run_fmea
 from app.scenario import Scenario, ScenarioError
 from app.store import FILE_NAME, RunStore
@@ -62,9 +73,7 @@ class RunService:
         self.settings = settings
         self.default_map = settings.map
         self._lock = threading.RLock()
-        self._grids: dict[str, tuple[GridMap, list[Doorway]]] = {}
-        self._sources: dict[str, str] = {}
-        """Map name (as /api/maps lists it) -> what it was loaded from (bundled name or path)."""
+        self._maps = MapCatalog(settings.map, settings.maps_dir)
         if store is None:
             store = RunStore(settings.data_dir / FILE_NAME, queue_size=settings.store_queue)
         self.store = store
@@ -76,12 +85,16 @@ class RunService:
         self.bus.subscribe(self._record_event)
         self._snapshot_cache: tuple[tuple[object, ...], dict[str, Any]] | None = None
         self._fmea: FmeaTable | None = None
-        self._fmea_error: str | None = None
 
     # -- lifecycle ---------------------------------------------------------------------------
     def start(self) -> None:
-        """Load the default map (the view shows it idle until a run starts)."""
-        self._grid(self.default_map)
+        """Load the default map (the view shows it idle until a run starts) and the FMEA
+        table. A map or a table that cannot be used raises (MapError, FmeaError): the server
+        does not start half-working."""
+        # From here on runs that name no map name the default by its listed name, the one
+        # name a client could give for it too.
+        self.default_map = self._maps.default().name
+        self.fmea_table()
 
     def close(self) -> None:
         """Stop the current run's owner thread (called by the app's lifespan on shutdown)."""
@@ -92,45 +105,39 @@ class RunService:
         self.store.close()
 
     # -- maps and FMEA -----------------------------------------------------------------------
-    def _source(self, name_or_source: str) -> str:
-        """What to load for a map given by its listed name, a bundled name or a path."""
-        return self._sources.get(name_or_source, name_or_source)
+    def _source(self, name: str) -> str:
+        """The source of the map a client names (see MapCatalog.resolve); InvalidInput when
+        this server does not serve that name."""
+        try:
+            return self._maps.resolve(name).source
+        except MapError as exc:
+            raise InvalidInput(f"map: {exc}", field="map") from None
 
-    def _grid(self, name_or_source: str) -> tuple[GridMap, list[Doorway]]:
-        source = self._source(name_or_source)
-        with self._lock:
-            if source not in self._grids:
-                try:
-                    grid = load_map(source)
-                except MapError as exc:
-                    raise InvalidInput(f"map: {exc}", field="map") from None
-                self._grids[source] = (grid, find_doorways(grid))
-                self._sources.setdefault(grid.name, source)
-            return self._grids[source]
+    def _grid(self, source: str) -> tuple[GridMap, tuple[Doorway, ...]]:
+        """A map already in the catalog, by its source or its listed name."""
+        entry = self._maps.loaded(source)
+        return entry.grid, entry.doorways
 
     @property
     def default_map_name(self) -> str:
         """The default map's name as /api/maps lists it (the setting may be a path)."""
-        return self._grid(self.default_map)[0].name
+        return self._maps.default().name
 
     def maps(self) -> list[s.MapInfo]:
-        sources = list(dict.fromkeys([*bundled_map_names(), self.default_map]))
-        return [convert.map_info(*self._grid(n), source=n) for n in sources]
+        return [
+            convert.map_info(e.grid, list(e.doorways), source=e.source)
+            for e in self._maps.listing()
+        ]
 
-    def fmea_table(self) -> FmeaTable | None:
-        """The FMEA table of `settings.fmea_path`, loaded once: the one source for the API and
-        for every run this service starts. None (with a warning logged) when unreadable."""
-        if self._fmea is None and self._fmea_error is None:
-            try:
-                self._fmea = load_run_fmea(self.settings.fmea_path)
-            except FmeaError as exc:
-                self._fmea_error = str(exc)
-                log.warning("FMEA table unreadable: %s", exc)
+    def fmea_table(self) -> FmeaTable:
+        """The FMEA table of `settings.fmea_path`, loaded once (by `start`): the one source for
+        the API and for every run this service starts. Raises FmeaError when unusable."""
+        if self._fmea is None:
+            self._fmea = load_run_fmea(self.settings.fmea_path)
         return self._fmea
 
     def fmea(self) -> list[s.FmeaRow]:
-        table = self.fmea_table()
-        return [] if table is None else [s.FmeaRow.model_validate(r.to_dict()) for r in table]
+        return [s.FmeaRow.model_validate(r.to_dict()) for r in self.fmea_table()]
 
     def anomaly_kinds(self) -> list[s.AnomalyKindInfo]:
         return [s.AnomalyKindInfo.model_validate(k.describe()) for k in ANOMALY_KINDS.values()]
@@ -152,9 +159,13 @@ class RunService:
                 }
             )
             table = self.fmea_table() if request.pipeline else None
-            if request.pipeline and table is None:
-                raise WrongState(f"the FMEA table cannot be read: {self._fmea_error}")
-            run = Run(scenario, grid=grid, bus=self.bus, fmea=table)
+            run = Run(
+                scenario,
+                grid=grid,
+                bus=self.bus,
+                fmea=table,
+                max_anomalies=self.settings.max_anomalies,
+            )
         except ScenarioError as exc:
             field_name = "planner" if "planner" in str(exc) else None
             raise InvalidInput(str(exc), field=field_name) from None
@@ -193,6 +204,8 @@ class RunService:
                 run.submit("stop").result(timeout=self.settings.command_timeout_s)
             except FutureTimeout:
                 log.warning("run %s did not stop within the command timeout", record.id)
+            except RunEnded:
+                record.stopped = False  # it ended on its own first (docked, or failed)
         run.shutdown()
         if record.ended_at is None:
             # A run that ended by itself ended when its last snapshot was taken, not now.
@@ -226,7 +239,7 @@ class RunService:
         elif row is not None:
             summary, scenario = _stored_summary(row), row["scenario"]
         else:
-            raise NotFound(f"run_id: no run with id {run_id!r}", field="run_id")
+            raise NotFound(f"run_id: no run with id {quote(run_id)}", field="run_id")
         return s.RunDetail(
             **summary.model_dump(),
             scenario=scenario,
@@ -240,7 +253,7 @@ class RunService:
         the history's last commit)."""
         events = self.store.events(run_id, after_seq=after_seq, limit=limit)
         if not events and self.store.get_run(run_id) is None:
-            raise NotFound(f"run_id: no run with id {run_id!r}", field="run_id")
+            raise NotFound(f"run_id: no run with id {quote(run_id)}", field="run_id")
         return [s.StoredEvent.model_validate(e) for e in events]
 
     def current_state(self) -> tuple[str | None, str | None]:
@@ -268,6 +281,10 @@ class RunService:
             result = future.result(timeout=self.settings.command_timeout_s)
         except FutureTimeout:
             raise WrongState(f"run {record.id} did not answer {name!r} in time") from None
+        except RunEnded:
+            raise WrongState(
+                f"run {record.id} has ended ({self._state(record)}); start a new one"
+            ) from None
         deadline = time.monotonic() + 1.0
         while run.snapshot is before and not run.finished and time.monotonic() < deadline:
             time.sleep(0.001)
@@ -305,9 +322,9 @@ class RunService:
         record = self._require(live=True)
         kind = ANOMALY_KINDS.get(request.type)
         if kind is None:
+            known = ", ".join(ANOMALY_KINDS)
             raise InvalidInput(
-                f"type: unknown anomaly type {request.type!r} (known: {', '.join(ANOMALY_KINDS)})",
-                field="type",
+                f"type: unknown anomaly type {quote(request.type)} (known: {known})", field="type"
             )
         wanted = PlacementRequest(
             cell=convert.cell(request.cell),
@@ -325,6 +342,11 @@ class RunService:
                 where = kind.place(record.run.kinds, wanted)
                 sim_id = self._command(record, "add_anomaly", where.entry, False, where.reason)
                 auto = False
+        except AnomalyLimitReached as exc:
+            raise WrongState(str(exc)) from None
+        except CellTaken as exc:
+            field_name = kind.request_field_of(wanted, exc.cell)
+            raise InvalidInput(f"{field_name}: {exc}", field=field_name) from None
         except PlacementError as exc:
             raise InvalidInput(str(exc), field=exc.field) from None
         except ValueError as exc:  # the simulator refused it and changed nothing
@@ -341,7 +363,7 @@ class RunService:
         causes = [row.cause for row in self.fmea()]
         if request.cause not in causes:
             raise InvalidInput(
-                f"cause: unknown cause {request.cause!r} (known: {', '.join(causes)})",
+                f"cause: unknown cause {quote(request.cause)} (known: {', '.join(causes)})",
                 field="cause",
             )
         grid, _ = self._grid(record.scenario.map)
@@ -373,14 +395,24 @@ class RunService:
         match = next((i for i in snap.interventions if str(i.id) == intervention_id), None)
         if match is None:
             raise NotFound(
-                f"intervention_id: no intervention {intervention_id!r} in run {record.id}",
+                f"intervention_id: no intervention {quote(intervention_id)} in run {record.id}",
                 field="intervention_id",
             )
         if match.acknowledged:
             raise WrongState(f"intervention {intervention_id} is already acknowledged")
         if record.run.finished:
             raise WrongState(f"run {record.id} has ended; nothing to acknowledge")
-        self._command(record, "ack", match.id)
+        # The check above reads a snapshot; the owner thread is where acknowledgements are
+        # serialised, so of requests racing for one intervention exactly one wins there.
+        try:
+            self._command(record, "ack", match.id)
+        except InterventionAlreadyAcknowledged:
+            raise WrongState(f"intervention {intervention_id} is already acknowledged") from None
+        except InterventionNotFound:
+            raise NotFound(
+                f"intervention_id: no intervention {quote(intervention_id)} in run {record.id}",
+                field="intervention_id",
+            ) from None
         acked = next(i for i in record.run.snapshot.interventions if i.id == match.id)
         return convert.intervention(acked)
 

@@ -4,6 +4,7 @@ The referee (`app.runtime.referee`) watches the run with ground truth and labels
 the pipeline never sees what it reads.
 """
 
+from app.runtime.owner import RunEnded
 from app.runtime.run import (
     InterventionAlreadyAcknowledged,
     InterventionNotFound,
@@ -13,11 +14,15 @@ from app.runtime.run import (
     RunState,
     run_scenario,
 )
+from app.runtime.schedule import AnomalyLimitReached, CellTaken
 
 __all__ = [
+    "AnomalyLimitReached",
+    "CellTaken",
     "InterventionAlreadyAcknowledged",
     "InterventionNotFound",
     "Run",
+    "RunEnded",
     "RunResult",
     "RunSnapshot",
     "RunState",
