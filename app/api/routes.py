@@ -33,6 +33,8 @@ _ERRORS = {
 MAX_RUNS_PAGE = 1000
 """Runs per page of GET /api/runs at most, and when no limit is given."""
 MAX_EVENTS_PAGE = 5000
+MAX_POSITION = 2**62
+"""Largest offset or seq a client may page from (SQLite's integers are 64-bit)."""
 _TOTAL_COUNT = {"description": "How many runs the history holds", "schema": {"type": "integer"}}
 
 
@@ -119,7 +121,7 @@ def list_runs(
     response: Response,
     service: ServiceDep,
     limit: Annotated[int, Query(ge=1, le=MAX_RUNS_PAGE)] = MAX_RUNS_PAGE,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=MAX_POSITION)] = 0,
     order: Literal["oldest", "newest"] = "oldest",
 ) -> list[s.RunSummary]:
     """The run history, across restarts: one page, oldest first unless `order=newest`; the
@@ -154,7 +156,7 @@ def get_run(run_id: str, service: ServiceDep) -> s.RunDetail:
 def run_events(
     run_id: str,
     service: ServiceDep,
-    after_seq: Annotated[int, Query(ge=0)] = 0,
+    after_seq: Annotated[int, Query(ge=0, le=MAX_POSITION)] = 0,
     limit: Annotated[int, Query(ge=1, le=MAX_EVENTS_PAGE)] = 500,
 ) -> list[s.StoredEvent]:
     """A run's events with seq above `after_seq`, oldest first: page on with the last seq."""
