@@ -30,7 +30,7 @@ from app.pipeline.detection.ridges import (
     RidgeTrack,
     RidgeVerdict,
     on_route,
-    ridge_evidence,
+    ridge_detection,
 )
 from app.pipeline.robot_io import BODY_ORIGIN_HEIGHT_M, FloorScan
 
@@ -137,14 +137,8 @@ class CableDetector:
             if not on_route(obs, frozenset(cells), self.route_lookahead):
                 continue
             self._fired.mark(track)
-            return Detection(
-                cause=self.cause,
-                cells=extended_cells(self.ridges.grid, track, obs),
-                evidence=ridge_evidence(track, obs),
-                sim_time=obs.sim_time,
-                tick=obs.tick,
-                robot_cell=obs.cell,
-            )
+            cells = extended_cells(self.ridges.grid, track, obs)
+            return ridge_detection(self.cause, cells, track, obs)
         return None
 
     def reset(self) -> None:

@@ -20,7 +20,7 @@ import numpy as np
 
 from app.geometry import ROBOT_RADIUS_M
 from app.maps import Cell, Doorway, GridMap, find_doorways
-from app.pipeline.detection.base import Observation
+from app.pipeline.detection.base import Cause, Detection, Observation
 from app.pipeline.detection.floor import FloorProfile, WallProximity
 from app.pipeline.robot_io import BODY_ORIGIN_HEIGHT_M, Pose2D
 
@@ -447,6 +447,20 @@ def distance_ahead(pose: Pose2D, xy: np.ndarray) -> np.ndarray:
     """How far ahead of the bumper each world point lies, along the robot's heading."""
     heading = np.array([math.cos(pose.yaw), math.sin(pose.yaw)])
     return (xy - np.array([pose.x, pose.y])) @ heading - ROBOT_RADIUS_M
+
+
+def ridge_detection(
+    cause: Cause, cells: tuple[Cell, ...], track: RidgeTrack, obs: Observation
+) -> Detection:
+    """The detection a ridge detector reports for `track`: its cells, with what was sensed."""
+    return Detection(
+        cause=cause,
+        cells=cells,
+        evidence=ridge_evidence(track, obs),
+        sim_time=obs.sim_time,
+        tick=obs.tick,
+        robot_cell=obs.cell,
+    )
 
 
 def ridge_evidence(track: RidgeTrack, obs: Observation) -> dict[str, object]:

@@ -21,7 +21,7 @@ from app.pipeline.detection.ridges import (
     RidgeSensor,
     RidgeVerdict,
     on_route,
-    ridge_evidence,
+    ridge_detection,
 )
 
 
@@ -53,14 +53,7 @@ class ThresholdDetector:
             if not on_route(obs, frozenset(door.cells), self.route_lookahead):
                 continue
             self._fired.mark(track)
-            return Detection(
-                cause=self.cause,
-                cells=tuple(sorted(door.cells)),
-                evidence=ridge_evidence(track, obs),
-                sim_time=obs.sim_time,
-                tick=obs.tick,
-                robot_cell=obs.cell,
-            )
+            return ridge_detection(self.cause, tuple(sorted(door.cells)), track, obs)
         return None
 
     def reset(self) -> None:
