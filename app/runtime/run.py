@@ -97,8 +97,9 @@ class Run:
         (`VACUUM_FMEA_PATH`) is loaded when the pipeline is on. `max_anomalies` bounds the
         anomalies commands may have in the world at once (None: no bound)."""
         self.scenario = scenario
-        self.sensing = scenario.pipeline and scenario.detection == "detectors"
-        """The sensor detectors run, so the floor array, motor loads and wheel drop are read."""
+        self.sensing = scenario.pipeline
+        """The pipeline reads the floor array, motor loads and wheel drop: the sensor detectors
+        decide from them, and in both modes a cable sweep checks its outcome with the array."""
         self.grid = grid if grid is not None else load_map(scenario.map)
         check_against_map(scenario, self.grid)
         self.bus = bus or EventBus()
@@ -352,7 +353,6 @@ class Run:
         """Observe, detect, respond (before the executor ticks, so latency is 0 ticks)."""
         ctl, bank = self.recovery, self.detector_bank
         assert ctl is not None and bank is not None
-        self.truth.refresh_if_moved()
         obs = Observation.read(
             self.sim,
             self.grid,

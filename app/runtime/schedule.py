@@ -188,7 +188,7 @@ class LiveAnomalies:
         item = self._schedule.by_sim_id(sim_id)
         if item is not None:
             self._schedule.end(item)
-        self._truth.tell_oracles()
+        self._truth.changed()
         if item is not None:
             self._changed(item, "removed")
 
@@ -211,7 +211,7 @@ class LiveAnomalies:
         sim_id = self._sim.add_anomaly(kind.sim_spec(item.entry))
         cells = kind.covered_cells(self._ctx, item.entry)
         self._schedule.activate(item, sim_id, self._sim.sim_time, cells)
-        self._truth.tell_oracles()
+        self._truth.changed()
         self._changed(item, "added")
         return sim_id
 

@@ -1,9 +1,12 @@
 """The ground-truth feed: where the anomalies really are, for the two readers allowed to know.
 
 Ground truth goes to the referee (to label a failure "stuck on a cable" rather than "stuck") and
-to the oracle detectors (the dissertation's fake detection, scenario `"detection": "oracle"`),
-which are told each anomaly's cells and fire when the route is about to enter them. Nothing
-else in the pipeline reads the simulator's anomaly list.
+to the oracle detectors (the dissertation's fake detection, scenario `"detection": "oracle"`).
+Each oracle pulls the anomalies of its cause from `GroundTruth.oracle_anomalies` inside its own
+`detect`, so it knows an anomaly's cells only when deciding whether to fire, and reports them
+only in the detection it fires. Nothing else in the pipeline reads the simulator's anomaly
+list (tests/runtime/test_ground_truth_guard.py runs whole scenarios with a feed that raises
+for any other reader).
 """
 
 from __future__ import annotations
@@ -23,12 +26,16 @@ if TYPE_CHECKING:
     from app.runtime.schedule import AnomalySchedule
 
 CABLE_MOVED_M = 0.01
-"""A deformable anomaly whose vertices moved this far since the oracles were last told is
-re-reported to them."""
+"""A deformable anomaly whose vertices moved this far since the oracles last read it has its
+cells recomputed."""
 
 
 class GroundTruth:
-    """Reads the simulator's anomalies for the referee and the oracles (owner thread only)."""
+    """Reads the simulator's anomalies for the referee and the oracles (owner thread only).
+
+    `oracles`: the detector bank whose oracle detectors are given `oracle_anomalies` as their
+    feed (None: no oracles read ground truth, the "detectors" mode).
+    """
 
     def __init__(
         self,
@@ -39,8 +46,13 @@ class GroundTruth:
         oracles: DetectorBank | None,
     ) -> None:
         self._sim, self._ctx, self._schedule = sim, ctx, schedule
-        self._oracles = oracles
+        self._told: list[InjectedAnomaly] | None = None
         self._told_vertices: dict[int, np.ndarray] = {}
+        if oracles is not None:
+            for cause in {Cause(k.cause) for k in ANOMALY_KINDS.values()}:
+                oracle = oracles.oracle(cause)
+                if oracle is not None:
+                    oracle.feed = self.oracle_anomalies
 
     def _live(self):  # (item, kind, vertices) for every anomaly in the world, in sim order
         for active in self._sim.anomalies():
@@ -58,11 +70,15 @@ class GroundTruth:
             for item, kind, verts in self._live()
         ]
 
-    def tell_oracles(self) -> None:
-        """Give every oracle detector the anomalies of its cause, as they lie now."""
-        bank = self._oracles
-        if bank is None:
-            return
+    def changed(self) -> None:
+        """An anomaly was added to or removed from the world: the next read recomputes."""
+        self._told = None
+
+    def oracle_anomalies(self) -> list[InjectedAnomaly]:
+        """Every anomaly an oracle watches, with its cells as it lies now (recomputed when one
+        was added or removed, or a deformable one moved `CABLE_MOVED_M`)."""
+        if self._told is not None and not self._moved():
+            return self._told
         anomalies = []
         self._told_vertices = {}
         for item, kind, verts in self._live():
@@ -74,19 +90,16 @@ class GroundTruth:
             anomalies.append(
                 InjectedAnomaly(f"{kind.name}:{item.sim_id}", Cause(kind.cause), cells)
             )
-        for cause in {Cause(k.cause) for k in ANOMALY_KINDS.values()}:
-            oracle = bank.oracle(cause)
-            if oracle is not None:
-                oracle.set_anomalies(anomalies)
+        self._told = anomalies
+        return anomalies
 
-    def refresh_if_moved(self) -> None:
-        """Re-tell the oracles once a deformable anomaly they know has moved."""
-        if self._oracles is None or not self._told_vertices:
-            return
+    def _moved(self) -> bool:
+        if not self._told_vertices:
+            return False
         for active in self._sim.anomalies():
             old = self._told_vertices.get(active.id)
             if old is None or active.vertices is None or old.shape != active.vertices.shape:
                 continue
             if float(np.max(np.abs(active.vertices[:, :2] - old[:, :2]))) >= CABLE_MOVED_M:
-                self.tell_oracles()
-                return
+                return True
+        return False

@@ -50,6 +50,7 @@ class FakeExecutor:
         self.calls: list[tuple] = []
         self.error_tree_status = Status.INVALID
         self.cleaned: set[tuple[int, int]] = set()
+        self.drive_stalls: list = []
 
     def enter_error_state(self, reason: str) -> None:
         self.calls.append(("enter", reason))
@@ -441,32 +442,61 @@ def start_cable_recovery():
     return grid, ex, cable, bank, ctl
 
 
-def test_keep_clear_cells_pin_the_oracle_feed_of_live_cable_vertices():
-    """Pins a leak of ground truth, on purpose: in oracle mode the runtime keeps handing the
-    cable oracle the cells of the cable's live sim vertices (`set_anomalies` whenever the cable
-    moves), and keep-clear cells, so every later route, follow them. The pipeline may know an
-    anomaly only at the moment the oracle fires (DESIGN.md, "What the pipeline may know"); a
-    later change removes this feed, and this test then has to change with it, visibly."""
+def expected_cells(ctl) -> frozenset:
+    (record,) = ctl.responses
+    return frozenset(tuple(c) for c in record.details["expected_cable_cells"])
+
+
+def test_keep_clear_cells_come_from_the_memory_never_from_the_oracle_feed():
+    """The pipeline knows an anomaly only where it was detected and where its own recovery
+    expects to have left it; the runtime's oracle feed (live cable vertices) is not read."""
     grid, ex, cable, bank, ctl = start_cable_recovery()
-    # While the recovery runs, the cable being pushed is kept clear of (caution speed).
-    assert ctl.keep_clear_cells() == cable.cells
+    expected = expected_cells(ctl)
+    # While the recovery runs: where the cable was detected and where it should end up.
+    assert ctl.keep_clear_cells() == cable.cells | expected
     ex.error_tree_status = Status.SUCCESS
     ctl.tick(observe(2))
-    assert ctl.keep_clear_cells() == cable.cells  # the oracle's cells, not the expected ones
-    # The runtime's feed: the cable's live vertices now lie in other cells.
+    assert ctl.keep_clear_cells() == expected
+    # The runtime tells the oracle the cable's live vertices now lie elsewhere: nothing changes
+    # until the oracle fires on them.
     moved = InjectedAnomaly("c", Cause.CABLE, {(6, c) for c in range(2, 7)})
     bank.oracle(Cause.CABLE).set_anomalies([moved])
-    assert ctl.keep_clear_cells() == moved.cells
+    assert ctl.keep_clear_cells() == expected
     plan_route, path_to = planners_avoiding(grid, ctl.keep_clear_cells)
-    assert not set(path_to((5, 4), (7, 4))) & moved.cells
+    assert not set(path_to((2, 4), (7, 8))[1:-1]) & expected
     # Cleaned cable cells are kept off; ones not yet cleaned stay targets (driven slowly).
-    route = plan_route((5, 4), moved.cells)
-    assert not {i.cell for i in route} & moved.cells
-    route = plan_route((5, 4), frozenset())
-    assert moved.cells <= {i.cell for i in route}
-    # The start stays plannable when the robot stands on a keep-clear cell (a sweep ends there).
-    route = plan_route((6, 4), moved.cells - {(6, 4)})
-    assert not {i.cell for i in route} & (moved.cells - {(6, 4)})
+    route = plan_route((2, 4), expected)
+    assert not {i.cell for i in route} & expected
+    route = plan_route((2, 4), frozenset())
+    assert expected <= {i.cell for i in route}
+
+
+def test_a_pushed_cable_detected_again_is_avoided_where_it_was_sensed_not_pushed_again():
+    grid, ex, cable, bank, ctl = start_cable_recovery()
+    ex.error_tree_status = Status.SUCCESS
+    ctl.tick(observe(2))
+    assert [c for c in ex.calls if c[0] == "end"] == [("end", True)]
+    again = Detection(
+        Cause.CABLE, ((6, 3), (6, 4), (6, 5)), {}, 3.0, tick=3, robot_cell=(5, 1), anomaly_id="c"
+    )
+    ctl.tick(observe(3, cell=(5, 1)), [again])
+    assert len(ctl.responses) == 1  # no second push
+    assert ctl.report()["detections"][-1]["handling"] == "keep_clear"
+    assert ctl.keep_clear_cells() == frozenset(again.cells)
+    assert ctl.state is ResponderState.IDLE
+    # The route was repaired around it.
+    assert [c for c in ex.calls if c[0] == "end"] == [("end", True)] * 2
+    # A sensor detection (no anomaly id) next to the remembered cells is the same cable.
+    sensed = Detection(Cause.CABLE, ((7, 4), (7, 5)), {}, 4.0, tick=4, robot_cell=(8, 1))
+    ctl.tick(observe(4, cell=(8, 1)), [sensed])
+    assert len(ctl.responses) == 1
+    assert ctl.keep_clear_cells() == frozenset(sensed.cells)
+    # The brush caught it after all: that is answered with a recovery.
+    caught = Detection(
+        Cause.CABLE, ((7, 4),), {"rule": "brush_load"}, 5.0, tick=5, robot_cell=(8, 4)
+    )
+    ctl.tick(observe(5, cell=(8, 4)), [caught])
+    assert len(ctl.responses) == 2
 
 
 def test_a_failed_cable_recovery_leaves_nothing_to_keep_clear():
@@ -477,11 +507,77 @@ def test_a_failed_cable_recovery_leaves_nothing_to_keep_clear():
     assert ctl.keep_clear_cells() == frozenset()
 
 
-def test_a_succeeded_cable_recovery_stops_the_oracle_watching_it():
+def test_a_succeeded_cable_recovery_keeps_the_oracle_watching_it():
+    """The oracle may fire again on the pushed cable's current cells (a second detection);
+    the memory then keeps the route off it."""
     grid, ex, cable, bank, ctl = start_cable_recovery()
-    assert [a.anomaly_id for a in bank.oracle(Cause.CABLE).anomalies] == ["c"]
     ex.error_tree_status = Status.SUCCESS
     ctl.tick(observe(2))
-    assert bank.oracle(Cause.CABLE).anomalies == []
-    # Its live cells still keep later routes off it.
-    assert ctl.keep_clear_cells() == cable.cells
+    assert [a.anomaly_id for a in bank.oracle(Cause.CABLE).anomalies] == ["c"]
+    assert ctl.memory.match(ctl.responses[0].detection).moved
+
+
+class StubChecker:
+    """Says what the floor array saw when each sweep ended."""
+
+    def __init__(self, *checks) -> None:
+        self.checks = list(checks)
+        self.lanes: list[frozenset] = []
+
+    def check(self, obs, lane):
+        self.lanes.append(lane)
+        return self.checks.pop(0)
+
+
+def test_a_sweep_that_left_the_cable_on_the_lane_is_swept_once_more_then_a_person_asked():
+    from app.pipeline.recovery.outcome import SweepCheck
+
+    grid, ex, cable, bank, ctl = start_cable_recovery()
+    expected = expected_cells(ctl)
+    still = SweepCheck(
+        sensed=True, cable_cells=frozenset({(4, 3), (4, 4)}), in_lane=frozenset({(4, 3), (4, 4)})
+    )
+    ctl.sweep_checker = StubChecker(still, still)
+    ex.error_tree_status = Status.SUCCESS
+    ctl.tick(observe(2, cell=(3, 4)))
+    assert ctl.sweep_checker.lanes == [cable.cells - expected]
+    first, second = ctl.responses
+    assert first.outcome is ResponseOutcome.INCOMPLETE
+    assert first.details["outcome_check"]["in_lane"] == [[4, 3], [4, 4]]
+    assert second.detection.evidence["rule"] == "sweep_check"
+    assert second.details["attempt"] == 2
+    assert {(4, 3), (4, 4)} <= set(second.detection.cells)
+    assert ctl.state is ResponderState.RECOVERING
+    ex.error_tree_status = Status.SUCCESS
+    ctl.tick(observe(3, cell=(3, 4)))
+    assert second.outcome is ResponseOutcome.FAILED
+    assert "still on cells" in ctl.pending_intervention.message
+    assert "upright" not in ctl.pending_intervention.message
+
+
+def test_a_sweep_checked_clear_remembers_where_the_cable_was_seen():
+    from app.pipeline.recovery.outcome import SweepCheck
+
+    grid, ex, cable, bank, ctl = start_cable_recovery()
+    expected = expected_cells(ctl)
+    seen = frozenset({(6, 3)})
+    ctl.sweep_checker = StubChecker(SweepCheck(sensed=True, cable_cells=seen))
+    ex.error_tree_status = Status.SUCCESS
+    ctl.tick(observe(2, cell=(3, 4)))
+    (record,) = ctl.responses
+    assert record.outcome is ResponseOutcome.SUCCEEDED
+    assert record.details["outcome_check"]["cleared"] is True
+    assert ctl.keep_clear_cells() == expected | seen
+
+
+def test_stalled_strokes_are_reported_in_the_recovery_record():
+    from app.pipeline.control.follower import DriveStall
+
+    grid, ex, cable, bank, ctl = start_cable_recovery()
+    ex.drive_stalls = [DriveStall(-1.0, 1, 0.1, 0.05), DriveStall(0.07, 7, 0.1, 0.06)]
+    ex.error_tree_status = Status.SUCCESS
+    ctl.tick(observe(2))
+    (record,) = ctl.responses
+    assert record.details["stalled_strokes"] == [
+        {"sim_time": 0.07, "distance_m": 0.1, "short_by_m": 0.06}
+    ]

@@ -38,7 +38,7 @@ from app.pipeline.behaviour.behaviours import BehaviourContext, GoTo
 from app.pipeline.behaviour.instructions import Instruction, InstructionKind
 from app.pipeline.behaviour.trees import TREES, VACUUM_COVERAGE, TreeBuilder, TreeSpec
 from app.pipeline.control.clearance import ClearanceMap
-from app.pipeline.control.follower import FollowerConfig, MotionController
+from app.pipeline.control.follower import DriveStall, FollowerConfig, MotionController
 from app.pipeline.control.footprint import body_ahead_touches, cell_centre_reached
 from app.pipeline.events import (
     ErrorStateEnded,
@@ -131,6 +131,8 @@ class Executor:
         """Cells to keep off (the recovery controller's keep-clear cells: where a pushed cable
         lies now). When set, resuming the remaining instructions routes around them and the
         follower slows to CAUTION_SPEED while its footprint ahead touches one."""
+        self._caution_of: Collection[Cell] | None = None
+        self._caution: set[Cell] = set()
         self.ticks = 0
         self._planner = plan_route
         self._resume_route_after: list[Instruction] | None = None
@@ -184,6 +186,11 @@ class Executor:
         return route
 
     # -- state ----------------------------------------------------------------------------
+
+    @property
+    def drive_stalls(self) -> list[DriveStall]:
+        """DRIVE goals that stalled short of their distance (the motion controller's)."""
+        return self.motion.stalls
 
     @property
     def cleaned(self) -> set[Cell]:
@@ -325,13 +332,23 @@ class Executor:
         self.motion.tick()
 
     def _near_keep_clear(self) -> bool:
-        """Whether the body, now or just ahead, overlaps a keep-clear cell (body_ahead_touches)."""
+        """Whether the body, now or just ahead, overlaps a keep-clear cell or one next to it
+        (body_ahead_touches). The margin is for where the pipeline does not know the cable to
+        be: a pushed cable is known where the recovery expected to leave it or where it was last
+        sensed, and the robot's own passes drag its ends on by up to a cell (measured: a tail
+        dragged into the doorway cell beside it and run over at cruise speed jammed the brush,
+        two-room map)."""
         if self.keep_clear is None or not self.motion.active:
             return False
         cells = self.keep_clear()
         if not cells:
             return False
-        return body_ahead_touches(self.grid, self.robot.pose(), cells)
+        if cells is not self._caution_of:
+            self._caution_of = cells
+            self._caution = {
+                (r + dr, c + dc) for r, c in cells for dr in (-1, 0, 1) for dc in (-1, 0, 1)
+            }
+        return body_ahead_touches(self.grid, self.robot.pose(), self._caution)
 
     def _track_cleaned(self) -> None:
         if self.mode is ExecutorMode.ERROR_TREE:

@@ -122,6 +122,25 @@ class FollowerConfig:
 
 
 @dataclass(frozen=True)
+class DriveStall:
+    """A DRIVE goal that stopped gaining ground before its distance (`drive_stall_s`)."""
+
+    sim_time: float
+    goal_id: int
+    distance_m: float
+    """How far it was asked to drive (negative: backwards)."""
+    short_by_m: float
+    """How much of that was left when it stalled."""
+
+    def to_dict(self) -> dict[str, float]:
+        return {
+            "sim_time": round(self.sim_time, 3),
+            "distance_m": round(self.distance_m, 4),
+            "short_by_m": round(self.short_by_m, 4),
+        }
+
+
+@dataclass(frozen=True)
 class Progress:
     """How far the current goal has got."""
 
@@ -152,6 +171,8 @@ class MotionController:
         self.kind = GoalKind.NONE
         self.status = GoalStatus.IDLE
         self.goal_id = 0
+        self.stalls: list[DriveStall] = []
+        """Every DRIVE goal that ended stalled, short of its distance, oldest first."""
         self._track: PathTrack | None = None
         self._cmd = (0.0, 0.0)
         self._last_time: float | None = None
@@ -401,8 +422,10 @@ class MotionController:
         elif now - self._drive_best_at >= cfg.drive_stall_s:
             # Stall and stop, as robot vacuums do on wheel current: a drive that meets a wall
             # has gone as far as it can (dead-reckoned steps along a wall drift into it by a
-            # few cm). Not the bumper: pushing a cable presses the bumper too.
+            # few cm). Not the bumper: pushing a cable presses the bumper too. Recorded, so
+            # a recovery can say which of its strokes did not get as far as planned.
             self.status = GoalStatus.SUCCEEDED
+            self.stalls.append(DriveStall(now, self.goal_id, self._distance, remaining))
             return 0.0, 0.0
         v = min(self._speed, math.sqrt(2.0 * cfg.max_linear_accel * remaining) + 0.02)
         err = wrap_angle(self._heading - pose.yaw)

@@ -1,15 +1,16 @@
 """The oracle detector: fires on the anomalies a scenario injected, as the route nears them.
 
 It stands in for the doorway-boundary and cable detectors the dissertation did not build (it
-triggered those by hand; autonomous detection is future work). It is given the scenario's
-injected anomalies explicitly and fires when the robot's planned route is about to take it onto
+triggered those by hand; autonomous detection is future work). It reads the anomalies the
+scenario injected, as they lie now, from its `feed` at every `detect` (or is given them with
+`set_anomalies`), and fires when the robot's planned route is about to take it onto
 an anomaly: one of the next `lookahead` planned cells (the cell next to the anomaly, then the
 anomaly) is an anomaly cell. It reports the anomaly's cells.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 from app.maps import Cell
@@ -61,18 +62,16 @@ class OracleDetector:
         self.cause = cause
         self.lookahead = lookahead
         self._watches: dict[str, _Watch] = {}
+        self.feed: Callable[[], Iterable[InjectedAnomaly]] | None = None
+        """Where the anomalies lie now, read at each `detect` (the runtime's ground-truth
+        feed); None keeps the list last given to `set_anomalies`."""
+        self._fed: object = None
         self.set_anomalies(anomalies)
 
     @property
     def anomalies(self) -> list[InjectedAnomaly]:
         """The anomalies of this detector's cause still watched (not resolved)."""
         return [w.anomaly for w in self._watches.values() if not w.resolved]
-
-    @property
-    def known_anomalies(self) -> list[InjectedAnomaly]:
-        """Every anomaly of this detector's cause it was told about, resolved ones included
-        (where a pushed cable lies now, for the routes that keep off it)."""
-        return [w.anomaly for w in self._watches.values()]
 
     def set_anomalies(self, anomalies: Iterable[InjectedAnomaly]) -> None:
         """Replace the anomaly list (injected, removed or moved); other causes are ignored.
@@ -98,6 +97,11 @@ class OracleDetector:
             watch.resolved = True
 
     def detect(self, obs: Observation) -> Detection | None:
+        if self.feed is not None:
+            fed = self.feed()
+            if fed is not self._fed:  # the feed hands back the same list until it changes
+                self.set_anomalies(fed)
+                self._fed = fed
         ahead = obs.planned_cells[: self.lookahead]
         fired: Detection | None = None
         for watch in self._watches.values():

@@ -32,6 +32,7 @@ from py_trees.common import Status
 from app.geometry import tilt_from_quat
 from app.maps import Cell, GridMap
 from app.pipeline.behaviour.instructions import Instruction
+from app.pipeline.control.follower import DriveStall
 from app.pipeline.detection.bank import DetectorBank
 from app.pipeline.detection.base import Cause, Detection, Observation
 from app.pipeline.events import (
@@ -44,6 +45,8 @@ from app.pipeline.events import (
     RecoveryStartedEvent,
 )
 from app.pipeline.recovery.fmea import FmeaRow, FmeaTable, SolutionKind
+from app.pipeline.recovery.memory import DetectionMemory
+from app.pipeline.recovery.outcome import SweepChecker
 from app.pipeline.recovery.records import (
     Intervention,
     InterventionError,
@@ -52,6 +55,10 @@ from app.pipeline.recovery.records import (
 )
 from app.pipeline.recovery.responders import Responder, ResponseContext, ResponseError
 from app.pipeline.recovery.responders.manual import TREE as AWAIT_TREE
+
+MAX_SWEEPS = 2
+"""Sweeps of one cable before a person is asked: the first, and one more when the check by
+sensing still sees the cable on the lane."""
 
 
 class RecoveryExecutor(Protocol):
@@ -63,6 +70,11 @@ class RecoveryExecutor(Protocol):
     @property
     def cleaned(self) -> Collection[Cell]:
         """Cells cleaned so far (the cable push direction depends on them)."""
+        ...
+
+    @property
+    def drive_stalls(self) -> Sequence[DriveStall]:
+        """Every DRIVE goal that stalled short of its distance, oldest first."""
         ...
 
     def enter_error_state(self, reason: str) -> None: ...
@@ -142,7 +154,9 @@ class RecoveryController:
         self._current: ResponseRecord | None = None
         self._pending: Intervention | None = None
         self._sim_time = 0.0
-        self._keep_clear: dict[str, frozenset[Cell]] = {}
+        self.sweep_checker = SweepChecker(grid)
+        self.memory = DetectionMemory()
+        """Every anomaly detected so far, where it was sensed, and what was done about it."""
 
     # -- views ----------------------------------------------------------------------------
 
@@ -160,33 +174,19 @@ class RecoveryController:
         return self._current
 
     def keep_clear_cells(self) -> frozenset[Cell]:
-        """Cells later routes should keep off: where anomalies that a recovery moved out of the
-        way lie now (the oracle's current cells when the detector bank knows the anomaly, else
-        where the responder expected it to end up). While a keep-clear recovery runs, the
-        anomaly it is moving counts too: the executor then drives the recovery's own MOVE steps
-        near it at caution speed (measured: the trip back after a sweep turned at cruise speed
-        over the cable's tail and the brush jammed, custom_house)."""
-        cells: set[Cell] = set()
-        current = self._anomaly_cells()
-        for key, expected in self._keep_clear.items():
-            cells |= current.get(key, expected)
+        """Cells later routes should keep off: where the memory has the anomalies a recovery
+        moved out of the way (where the recovery expected to leave them, until they are sensed
+        again). While a keep-clear recovery runs, the anomaly it is moving counts too, where it
+        was detected and where it is expected to end up: the executor then drives the
+        recovery's own MOVE steps near it at caution speed (measured: the trip back after a
+        sweep turned at cruise speed over the cable's tail and the brush jammed,
+        custom_house)."""
+        cells = set(self.memory.keep_clear())
         record = self._current
         if record is not None and record.keep_clear and self.state is ResponderState.RECOVERING:
-            detected = frozenset(record.detection.cells)
-            key = record.detection.anomaly_id
-            cells |= current.get(key, detected) if key else detected
+            cells |= set(record.detection.cells)
+            cells |= {(int(r), int(c)) for r, c in record.details.get("expected_cable_cells", ())}
         return frozenset(cells)
-
-    def _anomaly_cells(self) -> dict[str, frozenset[Cell]]:
-        out: dict[str, frozenset[Cell]] = {}
-        if self.detectors is None:
-            return out
-        for cause in self.detectors.detectors:
-            oracle = self.detectors.oracle(cause)
-            if oracle is not None:
-                for anomaly in oracle.known_anomalies:
-                    out[anomaly.anomaly_id] = anomaly.cells
-        return out
 
     def report(self) -> dict[str, list[dict[str, Any]]]:
         """The run JSON's `recoveries`, `interventions` and `detections`."""
@@ -203,21 +203,51 @@ class RecoveryController:
         self._sim_time = obs.sim_time
         rows = {id(d): self.fmea.lookup(d.cause) for d in detections}
         chosen = self._choose(detections, rows)
+        avoided = None
+        if chosen is not None and self._already_moved(chosen):
+            avoided, chosen = chosen, None
         for d in detections:
             if rows[id(d)] is None:
                 handling = "no_fmea_row"
+            elif d is chosen:
+                handling = "responding"
+            elif d is avoided:
+                handling = "keep_clear"
             else:
-                handling = "responding" if d is chosen else "busy"
+                handling = "busy"
             self._record_detection(d, handling)
+            self.memory.remember(d)
+        if avoided is not None:
+            self._avoid(avoided)
+            return
         if chosen is not None:
             row = rows[id(chosen)]
             assert row is not None
             self._respond(chosen, row, obs)
             return
         if self.state is ResponderState.RECOVERING:
-            self._poll_recovery()
+            self._poll_recovery(obs)
         if self.state is ResponderState.AWAITING_INTERVENTION:
             self._poll_intervention(obs)
+
+    def _already_moved(self, detection: Detection) -> bool:
+        """A pre-emptive detection of an anomaly a recovery already moved out of the way (a
+        pushed cable seen again): the route goes around it instead of pushing it again. A
+        reactive one (the brush has caught it) still gets its response."""
+        if self.state is not ResponderState.IDLE or detection.evidence.get("rule") == "brush_load":
+            return False
+        entry = self.memory.match(detection)
+        return entry is not None and entry.moved
+
+    def _avoid(self, detection: Detection) -> None:
+        """Keep the route off a known, already moved anomaly where it was just sensed: its
+        entry now holds these cells (remembered above), so the repaired or replanned route
+        keeps off the cleaned ones and crosses the rest at caution speed."""
+        entry = self.memory.match(detection)
+        assert entry is not None
+        entry.moved = True
+        self.executor.enter_error_state(detection.cause.value)
+        self.executor.end_error_state(replan=self.replan)
 
     def _choose(
         self, detections: Sequence[Detection], rows: Mapping[int, FmeaRow | None]
@@ -253,7 +283,9 @@ class RecoveryController:
 
     # -- starting a response --------------------------------------------------------------
 
-    def _respond(self, detection: Detection, row: FmeaRow, obs: Observation) -> None:
+    def _respond(
+        self, detection: Detection, row: FmeaRow, obs: Observation, *, attempt: int = 1
+    ) -> None:
         solution = row.solution
         self._emit(
             FmeaMatchEvent,
@@ -310,6 +342,8 @@ class RecoveryController:
         record.instructions = len(plan.instructions)
         record.traversed_cells = plan.traversed_cells
         record.details = dict(plan.details)
+        if attempt > 1:
+            record.details["attempt"] = attempt
         record.keep_clear = plan.keep_clear
         if plan.intervention is not None:
             self._hold_still()
@@ -335,10 +369,9 @@ class RecoveryController:
         )
 
     def _hazards(self, detection: Detection) -> frozenset[Cell]:
-        cells: set[Cell] = set(self.keep_clear_cells())
-        for anomaly_id, anomaly_cells in self._anomaly_cells().items():
-            if anomaly_id != detection.anomaly_id:
-                cells |= anomaly_cells
+        """Cells of every other anomaly the pipeline remembers, for the responder's routes."""
+        entry = self.memory.match(detection)
+        cells = set(self.keep_clear_cells()) | set(self.memory.cells_except(entry))
         return frozenset(cells - set(detection.cells))
 
     def _hold_still(self) -> None:
@@ -351,21 +384,24 @@ class RecoveryController:
 
     # -- polling --------------------------------------------------------------------------
 
-    def _poll_recovery(self) -> None:
+    def _poll_recovery(self, obs: Observation) -> None:
         status = self.executor.error_tree_status
         if status is Status.RUNNING:
             return
         record = self._current
         assert record is not None
+        # Forward strokes only: a short back-off ending a few mm early is not worth a word.
+        stalls = [
+            s
+            for s in self.executor.drive_stalls
+            if s.sim_time >= record.started_at and s.distance_m > 0
+        ]
+        if stalls:
+            record.details["stalled_strokes"] = [s.to_dict() for s in stalls]
+        if status is Status.SUCCESS and record.keep_clear:
+            if not self._sweep_done(record, obs):
+                return
         if status is Status.SUCCESS:
-            if record.keep_clear:
-                key = record.detection.anomaly_id or f"response_{record.id}"
-                expected = record.details.get("expected_cable_cells", record.detection.cells)
-                self._keep_clear[key] = frozenset((int(r), int(c)) for r, c in expected)
-                # Dealt with: from now on routes keep off its cells and the executor drives at
-                # caution speed near it. Firing again on it only repeated the push on a cable
-                # already against the wall (25 identical recoveries measured), so stop watching.
-                self._resolve(record)
             self._finish(ResponseOutcome.SUCCEEDED)
             self.state = ResponderState.IDLE
             self.executor.end_error_state(replan=self.replan)
@@ -375,6 +411,50 @@ class RecoveryController:
             f"Recovery '{record.tree}' for {record.detection.cause.value} failed: please help "
             "the robot, then acknowledge",
         )
+
+    def _sweep_done(self, record: ResponseRecord, obs: Observation) -> bool:
+        """Check a finished sweep by sensing and remember where the cable lies. Returns False
+        when it did not clear the lane: then another sweep has started, or after the last one
+        a person is asked."""
+        expected = frozenset(
+            (int(r), int(c))
+            for r, c in record.details.get("expected_cable_cells", record.detection.cells)
+        )
+        lane = frozenset(record.detection.cells) - expected
+        check = self.sweep_checker.check(obs, lane)
+        attempt = int(record.details.get("attempt", 1))
+        record.details["attempt"] = attempt
+        record.details["outcome_check"] = check.to_dict()
+        entry = self.memory.match(record.detection) or self.memory.remember(record.detection)
+        # Dealt with: from now on routes keep off where the recovery expects it to lie and
+        # where it was seen now, and the executor drives at caution speed near it. Sensed there
+        # again later, it is avoided, not pushed again (firing again on it only repeated the
+        # push on a cable already against the wall: 25 identical recoveries measured).
+        self.memory.moved_to(entry, expected | check.cable_cells, self._sim_time)
+        if check.cleared is not False:
+            return True
+        cells = sorted(check.in_lane)
+        if attempt >= MAX_SWEEPS:
+            self._fail(
+                ResponseOutcome.FAILED,
+                f"The cable is still on cells {[list(c) for c in cells]} after {attempt} "
+                "sweeps: please move it, then acknowledge",
+            )
+            return False
+        self._finish(ResponseOutcome.INCOMPLETE)
+        again = Detection(
+            cause=record.detection.cause,
+            cells=tuple(sorted(expected | check.cable_cells)),
+            evidence={"rule": "sweep_check", "attempt": attempt + 1, "in_lane": cells},
+            sim_time=obs.sim_time,
+            tick=obs.tick,
+            robot_cell=obs.cell,
+            anomaly_id=record.detection.anomaly_id,
+        )
+        self._record_detection(again, "responding")
+        self.memory.remember(again)
+        self._respond(again, record.row, obs, attempt=attempt + 1)
+        return False
 
     def _poll_intervention(self, obs: Observation) -> None:
         pending = self._pending
@@ -433,10 +513,14 @@ class RecoveryController:
         record = next((r for r in self.responses if r.id == intervention.response_id), None)
         if record is None or record.detection.cause not in self.settled_by_person:
             return
+        entry = self.memory.match(record.detection)
+        if entry is not None:
+            self.memory.forget(entry)
         self._resolve(record)
 
     def _resolve(self, record: ResponseRecord) -> None:
-        """Tell the oracle of the record's cause to stop watching its anomaly."""
+        """Tell the oracle of the record's cause to stop watching its anomaly (the person took
+        it away)."""
         anomaly_id = record.detection.anomaly_id
         if self.detectors is None or anomaly_id is None:
             return

@@ -26,6 +26,9 @@ class ResponseOutcome(StrEnum):
     """The recovery tree succeeded (or, for a manual solution, the person acknowledged)."""
     FAILED = "failed"
     """The recovery tree failed; a manual intervention was raised."""
+    INCOMPLETE = "incomplete"
+    """The recovery's instructions ran out but sensing says it did not work (a cable still on
+    the lane after the sweep): another attempt followed."""
     ABORTED = "aborted"
     """Stopped by a more urgent detection (a flip during a recovery)."""
     NO_RESPONDER = "no_responder"
