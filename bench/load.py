@@ -153,7 +153,9 @@ class Viewers:
 
     def _hold(self) -> None:
         try:
-            with connect(self.url, origin=self.origin):  # type: ignore[arg-type]
+            # No keepalive: a client that never reads would time its own pings out and leave,
+            # and the server is to be shown holding it, its queue full, for the whole load.
+            with connect(self.url, origin=self.origin, ping_interval=None):  # type: ignore[arg-type]
                 self.stop.wait()
         except Exception as exc:
             self.failures.append(f"silent viewer: {type(exc).__name__}: {exc}")
@@ -204,7 +206,7 @@ class Load:
                 target = self._pending.pop(0) if self._pending else "0"
             return client.post(f"/api/interventions/{target}/ack", headers=headers)
         if name == "POST /api/runs/current/anomalies":
-            body = ANOMALIES[self.statuses[(name, 201)] % len(ANOMALIES)]
+            body = ANOMALIES[len(self.latencies[name]) % len(ANOMALIES)]
             return client.post("/api/runs/current/anomalies", json=body, headers=headers)
         if name == "POST /api/runs/current/detections":
             body = {"cause": CAUSES[len(self.latencies[name]) % len(CAUSES)]}
