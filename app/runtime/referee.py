@@ -32,6 +32,9 @@ class FailureReason(StrEnum):
     """No progress within a cell of a cable."""
     STUCK = "stuck"
     """No progress anywhere else."""
+    CELLS_MISSED = "cells_missed"
+    """The robot docked, but reachable cells were never cleaned (a run that docks early is not
+    a success)."""
     TIMEOUT = "timeout"
     """The run's sim-time budget ran out while still going."""
     INTERNAL_ERROR = "internal_error"

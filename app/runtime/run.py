@@ -499,7 +499,14 @@ class Run:
         mode = self.executor.mode
         if mode is ExecutorMode.FINISHED:
             if self._cell() == self.grid.dock:
-                self._set_state(RunState.DOCKED, "route done")
+                missed = self.missed_cells()
+                if missed:
+                    # Docked, but a run that leaves reachable floor dirty is not a success.
+                    self.failure_reason = FailureReason.CELLS_MISSED
+                    detail = f"route done, {len(missed)} reachable cell(s) never cleaned"
+                    self._set_state(RunState.DOCKED, detail)
+                else:
+                    self._set_state(RunState.DOCKED, "route done")
                 self._finish()
             else:
                 self._fail(
@@ -550,9 +557,15 @@ class Run:
         )
         self._finished_event.set()
 
+    def missed_cells(self) -> list[Cell]:
+        """Reachable cells the robot's centre never cleaned (ground truth), sorted."""
+        return sorted(set(self.grid.reachable_cells()) - self.cleaned)
+
     def result(self) -> RunResult:
+        missed = self.missed_cells() if self.state is RunState.DOCKED else []
         return RunResult(
-            success=self.state is RunState.DOCKED,
+            success=self.state is RunState.DOCKED and not missed,
+            missed_cells=missed,
             state=self.state,
             failure_reason=self.failure_reason,
             sim_time_s=self.sim.sim_time,

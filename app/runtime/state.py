@@ -148,6 +148,8 @@ class RunResult:
     interventions: list[dict[str, Any]] = field(default_factory=list)
     detections: list[dict[str, Any]] = field(default_factory=list)
     detail: str = ""
+    missed_cells: list[tuple[int, int]] = field(default_factory=list)
+    """Docked with these reachable cells never cleaned: not a success (`cells_missed`)."""
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -162,4 +164,5 @@ class RunResult:
             "recoveries": list(self.recoveries),
             "interventions": list(self.interventions),
             "detections": list(self.detections),
+            "missed_cells": [list(c) for c in self.missed_cells],
         }

@@ -194,16 +194,19 @@ def test_a_flip_during_a_recovery_aborts_it():
     assert ctl.state is ResponderState.AWAITING_INTERVENTION
     assert [r.outcome for r in ctl.responses] == [ResponseOutcome.ABORTED, ResponseOutcome.RUNNING]
     handling = [d["handling"] for d in ctl.report()["detections"]]
-    assert handling == ["responding", "responding", "busy"]
+    # The aborted door recovery waits in the queue; the door seen again joins it.
+    assert handling == ["responding", "responding", "merged"]
+    assert [d.cause for d in ctl.queued] == [Cause.DOORWAY_BOUNDARY]
 
 
-def test_most_severe_detection_first_and_others_recorded_busy():
+def test_most_severe_detection_first_and_others_queued():
     ctl, ex, _ = make()
     ctl.tick(observe(5, cell=(3, 4), tilt=2.0), [door_detection(5), flip_detection(5)])
     assert ctl.current_response.detection.cause is Cause.WHEELS_OFF_GROUND
-    assert [d["handling"] for d in ctl.detections] == ["busy", "responding"]
+    assert [d["handling"] for d in ctl.detections] == ["queued", "responding"]
     ctl.tick(observe(6, cell=(3, 4)), [door_detection(6)])
-    assert ctl.detections[-1]["handling"] == "busy"
+    assert ctl.detections[-1]["handling"] == "merged"
+    assert len(ctl.queued) == 1
 
 
 def test_a_cause_without_a_responder_raises_an_intervention_saying_so():
@@ -581,3 +584,47 @@ def test_stalled_strokes_are_reported_in_the_recovery_record():
     assert record.details["stalled_strokes"] == [
         {"sim_time": 0.07, "distance_m": 0.1, "short_by_m": 0.06}
     ]
+
+
+def test_a_detection_while_busy_is_queued_and_answered_once_due():
+    grid, ex, cable, bank, ctl = start_cable_recovery()
+    door = Detection(Cause.DOORWAY_BOUNDARY, ((6, 5), (7, 5)), {}, 0.1, tick=2, anomaly_id="d")
+    again = Detection(Cause.CABLE, tuple(sorted(cable.cells)), {}, 0.1, tick=2, anomaly_id="c")
+    ctl.tick(observe(2, cell=(3, 4)), [door, again])
+    handling = [d["handling"] for d in ctl.report()["detections"]]
+    assert handling == ["responding", "queued", "merged"]
+    assert ctl.queued == (door,)
+    ex.error_tree_status = Status.SUCCESS
+    ctl.tick(observe(3, cell=(3, 4)))  # idle now, but the door is not on the way yet
+    assert ctl.state is ResponderState.IDLE and ctl.queued == (door,)
+    due = Observation(**{**observe(9, cell=(5, 5)).__dict__, "planned_cells": ((6, 5),)})
+    ctl.tick(due)
+    assert ctl.queued == ()
+    record = ctl.responses[-1]
+    assert record.detection is door and record.latency_ticks == 7
+    assert ctl.report()["detections"][1]["handling"] == "responding"
+
+
+def test_a_flip_pre_empts_a_recovery_which_is_planned_again_afterwards():
+    grid, ex, cable, bank, ctl = start_cable_recovery()
+    flip = Detection(Cause.WHEELS_OFF_GROUND, (), {}, 0.1, tick=2)
+    ctl.tick(observe(2, cell=(3, 4), tilt=2.0), [flip])
+    first = ctl.responses[0]
+    assert first.outcome is ResponseOutcome.ABORTED
+    assert ctl.queued == (first.detection,)
+    ctl.acknowledge()
+    due = Observation(**{**observe(3, cell=(3, 4)).__dict__, "planned_cells": ((4, 4),)})
+    ctl.tick(due)  # upright: the intervention ends, then the cable is due again
+    assert ctl.responses[-1].detection is first.detection
+    assert ctl.state is ResponderState.RECOVERING
+
+
+def test_a_cable_in_a_waiting_doorway_is_moved_first():
+    grid = GridMap.from_text(ROOMS)
+    ex = FakeExecutor()
+    ctl = RecoveryController(FMEA, default_responders(), ex, grid)
+    door = Detection(Cause.DOORWAY_BOUNDARY, ((5, 4), (5, 5)), {}, 0.0, tick=1, anomaly_id="d")
+    cable = Detection(Cause.CABLE, ((4, 4), (4, 5)), {}, 0.0, tick=1, anomaly_id="c")
+    ctl.tick(observe(1, cell=(2, 4)), [door, cable])
+    assert ctl.responses[0].detection is cable
+    assert ctl.queued == (door,)

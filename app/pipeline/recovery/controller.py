@@ -13,10 +13,14 @@ The executor is reached only through the small `RecoveryExecutor` protocol below
 `app.pipeline.behaviour.executor.Executor` satisfies; unit tests use a fake.
 
 States (`ResponderState`): idle -> recovering -> idle, or -> awaiting_intervention -> idle. A
-detection arriving while the controller is busy is recorded but not acted on, except a cause
-with a MANUAL solution (a flip during a recovery), which aborts the recovery tree at once.
-Detection to response takes no tick at all: the response starts on the detection's own tick
-(`latency_ticks` is reported per response). What it keeps of each response and intervention is
+detection arriving while the controller is busy is never dropped: one of the anomaly being
+recovered from, or of one already waiting, is `merged`; any other is `queued` and answered once
+the controller is idle and it is due (its cells touch the robot's cell or the next planned
+cells; at once when it has none). A cause with a MANUAL solution (a flip during a recovery)
+pre-empts: the recovery is aborted and its detection queued again, to be planned afresh from
+the robot's new state. Among detections due together a cable lying in a waiting doorway goes
+first, then the FMEA severity, then the oldest. A response starts on the tick its detection is
+taken up; `latency_ticks` counts from the detection's own tick, queue wait included. What it keeps of each response and intervention is
 in `app.pipeline.recovery.records`; the events it publishes are in `app.pipeline.events`.
 """
 
@@ -55,6 +59,10 @@ from app.pipeline.recovery.records import (
 )
 from app.pipeline.recovery.responders import Responder, ResponseContext, ResponseError
 from app.pipeline.recovery.responders.manual import TREE as AWAIT_TREE
+
+QUEUE_LOOKAHEAD_CELLS = 3
+"""A queued detection with cells becomes due when they touch the robot's cell or one of its
+next this many planned cells (as the sensed ridge detectors report)."""
 
 MAX_SWEEPS = 2
 """Sweeps of one cable before a person is asked: the first, and one more when the check by
@@ -154,6 +162,8 @@ class RecoveryController:
         self._current: ResponseRecord | None = None
         self._pending: Intervention | None = None
         self._sim_time = 0.0
+        self._queue: list[Detection] = []
+        self._detection_entries: dict[int, dict[str, Any]] = {}
         self.sweep_checker = SweepChecker(grid)
         self.memory = DetectionMemory()
         """Every anomaly detected so far, where it was sensed, and what was done about it."""
@@ -199,7 +209,8 @@ class RecoveryController:
     # -- the tick -------------------------------------------------------------------------
 
     def tick(self, obs: Observation, detections: Sequence[Detection] = ()) -> None:
-        """One control tick: act on this tick's detections, poll the running response."""
+        """One control tick: act on this tick's detections, poll the running response, then,
+        when idle, take the next queued detection whose time has come."""
         self._sim_time = obs.sim_time
         rows = {id(d): self.fmea.lookup(d.cause) for d in detections}
         chosen = self._choose(detections, rows)
@@ -213,8 +224,13 @@ class RecoveryController:
                 handling = "responding"
             elif d is avoided:
                 handling = "keep_clear"
+            elif self._same_anomaly(d, self._current.detection if self._current else None):
+                handling = "merged"  # seen again while its own recovery runs
+            elif any(self._same_anomaly(d, q) for q in self._queue):
+                handling = "merged"  # already waiting
             else:
-                handling = "busy"
+                self._queue.append(d)
+                handling = "queued"
             self._record_detection(d, handling)
             self.memory.remember(d)
         if avoided is not None:
@@ -229,6 +245,76 @@ class RecoveryController:
             self._poll_recovery(obs)
         if self.state is ResponderState.AWAITING_INTERVENTION:
             self._poll_intervention(obs)
+        if self.state is ResponderState.IDLE and self._queue:
+            self._serve_queue(obs)
+
+    @property
+    def queued(self) -> tuple[Detection, ...]:
+        """Detections waiting for the controller, oldest first."""
+        return tuple(self._queue)
+
+    def _same_anomaly(self, a: Detection, b: Detection | None) -> bool:
+        """Whether two detections are of one anomaly: same cause, and the same anomaly id, or
+        (sensed) cells within the memory's match radius of each other."""
+        if b is None or a.cause is not b.cause:
+            return False
+        if a.anomaly_id is not None or b.anomaly_id is not None:
+            return a.anomaly_id == b.anomaly_id
+        radius = self.memory.match_radius
+        near = {(r + dr, c + dc) for r, c in b.cells for dr in range(-radius, radius + 1)
+                for dc in range(-radius, radius + 1)}  # fmt: skip
+        return bool(near & set(a.cells)) or (not a.cells and not b.cells)
+
+    def _due(self, detection: Detection, obs: Observation) -> bool:
+        """A queued detection is acted on once it matters again: one with cells (a threshold,
+        a cable seen ahead) when the robot's cell or its next planned cells touch them, one
+        without (a lift, a stranding) or a reactive one (the brush caught something) at once."""
+        if not detection.cells or detection.evidence.get("rule") == "brush_load":
+            return True
+        cells = set(detection.cells)
+        ahead = (obs.cell, *obs.planned_cells[:QUEUE_LOOKAHEAD_CELLS])
+        return any(c in cells for c in ahead)
+
+    def _serve_queue(self, obs: Observation) -> None:
+        due = [d for d in self._queue if self._due(d, obs)]
+        rows = {id(d): self.fmea.lookup(d.cause) for d in due}
+        for d in due:
+            if rows[id(d)] is None:  # its row was taken out of the table while it waited
+                self._queue.remove(d)
+        due = [d for d in due if rows[id(d)] is not None]
+        if not due:
+            return
+        pick = max(due, key=lambda d: self._priority(d, rows[id(d)], due))  # type: ignore[arg-type]
+        self._queue.remove(pick)
+        self._mark(pick, "dequeued_at", obs.sim_time)
+        if self._already_moved(pick):
+            self._mark(pick, "handling", "keep_clear")
+            self._avoid(pick)
+            return
+        self._mark(pick, "handling", "responding")
+        row = rows[id(pick)]
+        assert row is not None
+        self._respond(pick, row, obs)
+
+    def _priority(
+        self, d: Detection, row: FmeaRow, others: Sequence[Detection]
+    ) -> tuple[int, int, int]:
+        """Order among detections due together: a cable lying in a doorway that also waits is
+        moved before the doorway is crossed; then the FMEA severity; then the oldest."""
+        blocks_door = d.cause is Cause.CABLE and any(
+            o.cause is Cause.DOORWAY_BOUNDARY and self._touch(d.cells, o.cells) for o in others
+        )
+        return (int(blocks_door), row.severity.level.rank, -d.tick)
+
+    @staticmethod
+    def _touch(a: Sequence[Cell], b: Sequence[Cell]) -> bool:
+        near = {(r + dr, c + dc) for r, c in b for dr in (-1, 0, 1) for dc in (-1, 0, 1)}
+        return any(c in near for c in a)
+
+    def _mark(self, detection: Detection, key: str, value: Any) -> None:
+        entry = self._detection_entries.get(id(detection))
+        if entry is not None:
+            entry[key] = value
 
     def _already_moved(self, detection: Detection) -> bool:
         """A pre-emptive detection of an anomaly a recovery already moved out of the way (a
@@ -264,12 +350,14 @@ class RecoveryController:
                 return None
         if not answered:
             return None
-        return max(answered, key=lambda pair: pair[1].severity.level.rank)[0]
+        found = [d for d, _ in answered]
+        return max(answered, key=lambda pair: self._priority(pair[0], pair[1], found)[:2])[0]
 
     def _record_detection(self, d: Detection, handling: str) -> None:
         entry = d.to_dict()
         entry["handling"] = handling
         self.detections.append(entry)
+        self._detection_entries[id(d)] = entry
         self._emit(
             DetectionEvent,
             cause=d.cause.value,
@@ -296,7 +384,16 @@ class RecoveryController:
             severity_level=row.severity.level.value,
         )
         if self._current is not None:
+            aborted = self._current
             self._finish(ResponseOutcome.ABORTED)
+            if aborted.row.solution.kind is SolutionKind.BT and aborted.detection is not detection:
+                # Pre-empted (a flip): planned again from the robot's new state once it is due.
+                self._queue.insert(0, aborted.detection)
+                self._mark(aborted.detection, "requeued_at", obs.sim_time)
+        # Detections of the same anomaly waiting in the queue are answered by this response.
+        for waiting in [q for q in self._queue if self._same_anomaly(q, detection)]:
+            self._queue.remove(waiting)
+            self._mark(waiting, "handling", "merged")
         if self._pending is not None and self._pending.acknowledged:
             self._pending = None
         self.executor.enter_error_state(detection.cause.value)
