@@ -226,6 +226,7 @@ class GoTo(_GoalBehaviour):
     With `target` set it drives to that cell along a shortest path (return to the dock);
     otherwise it executes the blackboard's goal from process_route and advances the cursor as
     the follower passes each instruction's cell, so a pause keeps exactly the unfinished ones.
+    A CHECK_WHEELS_DOWN goal holds still, then fails if a wheel-drop switch still reads dropped.
     """
 
     def __init__(
@@ -274,6 +275,11 @@ class GoTo(_GoalBehaviour):
             self.feedback_message = "no goal"
             return Status.FAILURE
         status = self._goal_status()
+        if status is Status.SUCCESS and goal.kind is InstructionKind.CHECK_WHEELS_DOWN:
+            dropped = self.ctx.robot.wheel_drop()
+            if any(dropped):
+                self.feedback_message = f"wheel drop {list(dropped)}: still off the floor"
+                return Status.FAILURE
         if self.target is None:
             if status is Status.SUCCESS:
                 self.bb.set(keys.CURSOR, goal.first + goal.count)

@@ -49,6 +49,9 @@ class InstructionKind(StrEnum):
     """Turn in place to face `heading` (radians, world frame)."""
     WAIT = "wait"
     """Stand still for `duration_s` sim seconds."""
+    CHECK_WHEELS_DOWN = "check_wheels_down"
+    """Stand still for `duration_s` sim seconds, then succeed only if neither wheel-drop switch
+    reads dropped: a recovery that lifts the robot off something checks it by sensing."""
 
 
 @dataclass(frozen=True)
@@ -84,6 +87,10 @@ class Instruction:
     @staticmethod
     def wait(duration_s: float) -> Instruction:
         return Instruction(InstructionKind.WAIT, duration_s=duration_s)
+
+    @staticmethod
+    def check_wheels_down(settle_s: float = 0.25) -> Instruction:
+        return Instruction(InstructionKind.CHECK_WHEELS_DOWN, duration_s=settle_s)
 
 
 def moves_to_instructions(start: Cell, moves: list[Move] | list[str]) -> list[Instruction]:

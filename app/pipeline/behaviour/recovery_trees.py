@@ -5,7 +5,9 @@ with the instructions its responder generated, from the registry it is given
 (`{**TREES, **RECOVERY_TREES}`). As in the dissertation the responders do the thinking (where to
 stand, how far to push) and the trees execute: stop whatever the robot was doing (cancel_goal),
 then work through the instructions (process_route / go_to until check_if_finished), failing as
-soon as a goal fails so the responder can ask for help.
+soon as a goal fails so the responder can ask for help. A responder makes a tree check its
+own outcome by sensing with a check instruction (`back_off_and_cross_perpendicularly` checks the
+wheel-drop switches after backing off a ridge), which fails the tree like a failed goal.
 
 `await_manual_intervention` only stops the robot and stays RUNNING: the responder controller
 ends it once the person has acknowledged and the robot is upright.
@@ -25,6 +27,7 @@ from app.pipeline.behaviour.trees import TREES, TreeBuilder, TreeSpec, create_in
 
 PERPENDICULAR_ALIGNMENT_TO_DOORWAY = "perpendicular_alignment_to_doorway"
 MOVE_CABLE = "move_cable"
+BACK_OFF_AND_CROSS_PERPENDICULARLY = "back_off_and_cross_perpendicularly"
 AWAIT_MANUAL_INTERVENTION = "await_manual_intervention"
 RETREAT_AND_NAVIGATE_AROUND = "retreat_and_navigate_around"
 PERPENDICULAR_ALIGNMENT_AND_SPEED = "perpendicular_alignment_and_speed"
@@ -57,6 +60,7 @@ def create_await_manual_intervention_tree(spec: TreeSpec) -> py_trees.behaviour.
 RECOVERY_TREES: dict[str, TreeBuilder] = {
     PERPENDICULAR_ALIGNMENT_TO_DOORWAY: create_recovery_tree,
     MOVE_CABLE: create_recovery_tree,
+    BACK_OFF_AND_CROSS_PERPENDICULARLY: create_recovery_tree,
     AWAIT_MANUAL_INTERVENTION: create_await_manual_intervention_tree,
     RETREAT_AND_NAVIGATE_AROUND: create_recovery_tree,
     PERPENDICULAR_ALIGNMENT_AND_SPEED: create_recovery_tree,
