@@ -83,12 +83,13 @@ def test_maps_list_the_bundled_maps_and_the_served_one(client):
     assert client.get("/api/health").json()["map"] == "two_rooms"
 
 
-def test_fmea_lists_the_seven_causes_of_the_dissertation(client):
+def test_fmea_lists_the_seven_causes_of_the_dissertation_and_high_centred(client):
     rows = client.get("/api/fmea").json()
     assert {r["cause"] for r in rows} == {
         "doorway_boundary",
         "cable",
         "wheels_off_ground",
+        "high_centred",
         "shear_cliff",
         "small_surface_change",
         "wheel_slippage",

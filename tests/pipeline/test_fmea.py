@@ -1,4 +1,5 @@
-"""FMEA table: the bundled seven rows load; every kind of bad input is an error naming the row."""
+"""FMEA table: the bundled rows load (the original seven, then high_centred); every kind of bad
+input is an error naming the row."""
 
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ def _bundled() -> dict:
     return json.loads(FMEA_JSON.read_text())
 
 
-def test_bundled_table_has_the_seven_causes_of_the_original():
+def test_bundled_table_has_the_seven_causes_of_the_original_and_high_centred():
     table = load_fmea(FMEA_JSON, known_trees=TREES)
     assert [row.cause for row in table] == [
         Cause.DOORWAY_BOUNDARY,
@@ -37,6 +38,7 @@ def test_bundled_table_has_the_seven_causes_of_the_original():
         Cause.SMALL_SURFACE_CHANGE,
         Cause.WHEEL_SLIPPAGE,
         Cause.SEMI_STATIC_OBJECT,
+        Cause.HIGH_CENTRED,
     ]
     doorway = table.lookup("doorway_boundary")
     assert doorway is not None and doorway.solution.tree == "perpendicular_alignment_to_doorway"
@@ -49,6 +51,13 @@ def test_bundled_table_has_the_seven_causes_of_the_original():
     assert flip.solution.name == "manual"
     assert flip.severity.kind is SeverityKind.PERMANENT
     assert flip.severity.level is SeverityLevel.ERROR
+    # Stranded on its belly is not a flip: its own tree, never the upright request.
+    stranded = table.lookup(Cause.HIGH_CENTRED)
+    assert stranded is not None and stranded.solution.kind is SolutionKind.BT
+    assert stranded.solution.tree == "back_off_and_cross_perpendicularly"
+    assert stranded.affected_subsystem == "drive issue"
+    assert stranded.severity.kind is SeverityKind.TRANSIENT
+    assert stranded.severity.level is SeverityLevel.ERROR
     slippage = table.lookup(Cause.WHEEL_SLIPPAGE)
     assert slippage is not None and slippage.abnormal_skill == "check_progress"
 
@@ -84,7 +93,7 @@ def test_tree_names_are_checked_against_what_the_caller_knows():
         (lambda d: d["rows"][0]["solution"].update(kind="pray"), r"row 0.*solution.kind"),
         (lambda d: d["rows"][1]["solution"].pop("tree"), r"row 1.*solution.tree"),
         (lambda d: d["rows"][0].update(abnormal_skill=""), r"row 0.*abnormal_skill"),
-        (lambda d: d["rows"].append(copy.deepcopy(d["rows"][0])), r"row 7.*already.*row 0"),
+        (lambda d: d["rows"].append(copy.deepcopy(d["rows"][0])), r"row 8.*already.*row 0"),
         (lambda d: d.update(rows={}), r"'rows' must be a list"),
         (lambda d: d.update(version=2), r"'version'"),
         (lambda d: d["rows"].__setitem__(2, "oops"), r"row 2: must be an object"),

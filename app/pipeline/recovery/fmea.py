@@ -3,7 +3,8 @@
 The dissertation's detection node looked each detection up in an FMEA table (Table 4.2) of
 abnormal skill, affected subsystem, cause and solution, where a solution is either a behaviour
 tree to run (BT) or a message asking a person to intervene (MANUAL). `fmea.json` holds the seven
-rows of the original table; each also carries a Valetudo-style severity (kind transient or
+rows of the original table plus high_centred (stranded on a threshold: not a flip, so not the
+flip's manual row); each also carries a Valetudo-style severity (kind transient or
 permanent, level info, warning or error) so a client can present it the way vacuum apps do.
 
 `FmeaTable.from_dict` is the pure parser and validator; `load_fmea` is its file wrapper. Tree

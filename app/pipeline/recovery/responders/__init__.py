@@ -17,6 +17,7 @@ from app.pipeline.recovery.responders.base import (
 from app.pipeline.recovery.responders.cable import CableResponder
 from app.pipeline.recovery.responders.doorway import DoorwayResponder
 from app.pipeline.recovery.responders.manual import ManualResponder
+from app.pipeline.recovery.responders.stranding import HighCentredResponder
 
 
 def default_responders() -> dict[str, Responder]:
@@ -24,6 +25,7 @@ def default_responders() -> dict[str, Responder]:
     return {
         DoorwayResponder.name: DoorwayResponder(),
         CableResponder.name: CableResponder(),
+        HighCentredResponder.name: HighCentredResponder(),
         ManualResponder.name: ManualResponder(),
     }
 
@@ -31,6 +33,7 @@ def default_responders() -> dict[str, Responder]:
 __all__ = [
     "CableResponder",
     "DoorwayResponder",
+    "HighCentredResponder",
     "ManualResponder",
     "Responder",
     "ResponseContext",
