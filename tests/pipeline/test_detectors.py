@@ -35,6 +35,8 @@ def obs(
         contacts=Contacts(bumper=False, wheels_on_floor=wheels),
         cell=cell,
         planned_cells=planned,
+        wheel_drop=(not wheels[0], not wheels[1]),
+        odometry=(0.0, 0.0),
     )
 
 
@@ -110,7 +112,12 @@ def test_oracle_set_anomalies_keeps_state_and_resolve_stops_watching():
 
 def test_bank_injections_enter_where_detector_output_does():
     bank = build_detectors(anomalies=[DOOR])
-    assert set(bank.detectors) == {Cause.WHEELS_OFF_GROUND, Cause.DOORWAY_BOUNDARY, Cause.CABLE}
+    assert set(bank.detectors) == {
+        Cause.WHEELS_OFF_GROUND,
+        Cause.HIGH_CENTRED,
+        Cause.DOORWAY_BOUNDARY,
+        Cause.CABLE,
+    }
     bank.inject("cable", [(2, 2)], anomaly_id="x")
     out = bank.run(obs(12, cell=(1, 1), tilt=1.0))
     assert [d.cause for d in out] == [Cause.CABLE, Cause.WHEELS_OFF_GROUND]

@@ -23,7 +23,7 @@ from app.pipeline.detection.cable import BrushLoadDetector, CableDetector
 from app.pipeline.detection.floor import FloorProfile, WallProximity, floor_points
 from app.pipeline.detection.oracle import OracleDetector
 from app.pipeline.detection.ridges import RAISED_MAX_M, RAISED_MIN_M, RidgeSensor
-from app.pipeline.detection.stranding import HighCentredDetector
+from app.pipeline.detection.stranding import UPRIGHT_TILT_RAD, HighCentredDetector
 from app.pipeline.detection.threshold import ThresholdDetector
 from app.pipeline.detection.wheels import WheelsOffGroundDetector
 from app.pipeline.kinematic import FloorArrayLayout, KinematicRobot
@@ -425,8 +425,9 @@ def test_sensor_detectors_refuse_observations_read_without_sensing():
     robot = robot_facing(OPEN_SPOT, 0.0, 0.0)
     obs = Observation.read(robot, GRID, tick=0)
     for detector in sensor_bank().detectors.values():
-        if isinstance(detector, WheelsOffGroundDetector):
-            assert detector.detect(obs) is None  # reads the IMU and contacts only
+        if isinstance(detector, WheelsOffGroundDetector | HighCentredDetector):
+            # The IMU and contacts, and the wheel drop and odometry every observation reads.
+            assert detector.detect(obs) is None
             continue
         with pytest.raises(ValueError, match="sensing=True"):
             detector.detect(obs)
@@ -439,16 +440,19 @@ def test_the_registry_in_each_mode_has_exactly_the_detectors_named():
     oracle = build_detectors("oracle")
     assert {name: type(d) for name, d in oracle.detectors.items()} == {
         Cause.WHEELS_OFF_GROUND: WheelsOffGroundDetector,
+        Cause.HIGH_CENTRED: HighCentredDetector,
         Cause.DOORWAY_BOUNDARY: OracleDetector,
         Cause.CABLE: OracleDetector,
     }
-    # Today's bank, unchanged: no argument is oracle mode, and a lift counts at any tilt there.
+    # No argument is oracle mode. A lift counts only while tilted there too: an upright robot
+    # with its wheels hanging is the high-centred detector's, never a flip.
     default = build_detectors()
     assert {n: type(d) for n, d in default.detectors.items()} == {
         n: type(d) for n, d in oracle.detectors.items()
     }
     wheels = default.detectors[Cause.WHEELS_OFF_GROUND]
-    assert isinstance(wheels, WheelsOffGroundDetector) and wheels.lifted_min_tilt is None
+    assert isinstance(wheels, WheelsOffGroundDetector)
+    assert wheels.lifted_min_tilt == UPRIGHT_TILT_RAD
 
     sensors = build_detectors("detectors", grid=GRID)
     assert {name: type(d) for name, d in sensors.detectors.items()} == {

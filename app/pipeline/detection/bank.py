@@ -116,9 +116,11 @@ DetectorFactory = Callable[[DetectorContext], Detector]
 
 DETECTOR_REGISTRY: dict[str, dict[str, DetectorFactory]] = {
     "oracle": {
-        # Without a high-centred detector in this mode, a lift still counts at any tilt, as it
-        # always has: a robot stranded on a threshold is handed to the person.
-        Cause.WHEELS_OFF_GROUND: lambda ctx: WheelsOffGroundDetector(lifted_min_tilt=None),
+        # The flip rule of the sensed mode, with the high-centred detector beside it: a robot
+        # stranded upright on a threshold (wheels hanging, ~0.04 rad) is not a flip, and asking
+        # the person to set it upright hid the stranding (their lift carried it over the ridge).
+        Cause.WHEELS_OFF_GROUND: lambda ctx: WheelsOffGroundDetector(),
+        Cause.HIGH_CENTRED: lambda ctx: HighCentredDetector(),
         Cause.DOORWAY_BOUNDARY: lambda ctx: OracleDetector(Cause.DOORWAY_BOUNDARY, ctx.anomalies),
         Cause.CABLE: lambda ctx: OracleDetector(Cause.CABLE, ctx.anomalies),
     },
@@ -143,8 +145,9 @@ def build_detectors(
     """A bank with the registry's detectors of `mode`.
 
     Args:
-        mode: "oracle" (the oracles, told about `anomalies`, and wheels-off-ground) or
-            "detectors" (the sensor detectors; observations must be read with `sensing=True`).
+        mode: "oracle" (the oracles, told about `anomalies`, wheels-off-ground and
+            high-centred) or "detectors" (the sensor detectors; observations must be read
+            with `sensing=True`).
         anomalies: the scenario's injected anomalies, for the oracles.
         grid: the robot's map; the sensor detectors need it.
 

@@ -92,8 +92,9 @@ class Observation:
 
     `planned_cells` are the next cells the executor will drive to, nearest first (the targets
     of the coming MOVE instructions or the cells of the current GO_TO path); the robot's own
-    cell is not included. The body readings (`floor_scan`, `wheel_drop`, `motor_loads`,
-    `odometry`) are None unless the observation was read with `sensing=True`.
+    cell is not included. `floor_scan` and `motor_loads` are None unless the observation was
+    read with `sensing=True`; `wheel_drop` and `odometry` are always read (None only in
+    observations built by hand).
     """
 
     tick: int
@@ -121,9 +122,11 @@ class Observation:
     ) -> Observation:
         """Read one observation from a robot (the runtime calls this once per control tick).
 
-        With `sensing` it also reads the floor array, the wheel-drop switches, the motor loads
-        and the odometry, which the sensor detectors need; off, those stay None (the oracle
-        detectors do without, and the floor array's cast is not free).
+        The wheel-drop switches and the odometry are always read: they are cheap, and the
+        high-centred detector needs them in every mode (without it a stranding looks like a
+        flip). With `sensing` it also reads the floor array and the motor loads, which the
+        other sensor detectors need; off, those stay None (the oracle detectors do without, and
+        the floor array's cast is not free).
         """
         pose = robot.pose()
         return cls(
@@ -135,9 +138,9 @@ class Observation:
             cell=grid.world_to_cell(pose.x, pose.y),
             planned_cells=tuple((int(r), int(c)) for r, c in planned_cells),
             floor_scan=robot.floor_scan() if sensing else None,
-            wheel_drop=robot.wheel_drop() if sensing else None,
+            wheel_drop=robot.wheel_drop(),
             motor_loads=robot.motor_loads() if sensing else None,
-            odometry=robot.odometry() if sensing else None,
+            odometry=robot.odometry(),
         )
 
 

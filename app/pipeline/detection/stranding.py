@@ -62,7 +62,7 @@ class HighCentredDetector:
         if obs.wheel_drop is None or obs.odometry is None:
             raise ValueError(
                 "the high-centred detector needs wheel drop and odometry: read the observation "
-                "with Observation.read(..., sensing=True)"
+                "with Observation.read(...)"
             )
         tilt = tilt_from_quat(obs.imu.quat)
         if tilt > self.max_tilt or not all(obs.wheel_drop):
