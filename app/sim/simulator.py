@@ -563,10 +563,11 @@ class Simulator:
         return was
 
     def right_robot(self) -> None:
-        """What a person does when asked to set the robot upright: lift it, set it down upright
-        where it is (same x, y and heading), at rest. Lifting it also pulls any cable out of the
-        brush and ends a flip."""
-        pose = self.true_pose()
+        """What a person does when asked to help: lift the robot, set it down upright where it
+        is (same x, y and heading), at rest. Lifting it also pulls any cable out of the brush
+        and ends a flip. Nobody sets a robot down on a door threshold: one stranded on it (or
+        lifted off it) goes down just beside it, on the side its centre was on."""
+        pose = self._beside_thresholds(self.true_pose())
         ids, d = self._ids, self.data
         for anomaly_id in [k for k, r in self._records.items() if isinstance(r.active.spec, Flip)]:
             del self._records[anomaly_id]
@@ -579,6 +580,23 @@ class Simulator:
             d.qpos[adr] = self.params.rest_travel
         d.qvel[ids.robot_dofs] = 0.0
         mujoco.mj_forward(self.model, d)
+
+    def _beside_thresholds(self, pose: Pose2D) -> Pose2D:
+        """`pose`, moved square off any threshold strip its footprint overlaps."""
+        x, y = pose.x, pose.y
+        for record in self._records.values():
+            strip, spec = record.active.strip, record.active.spec
+            if strip is None or not isinstance(spec, DoorThreshold):
+                continue
+            ux, uy = math.cos(strip.yaw), math.sin(strip.yaw)
+            along = (x - strip.x) * ux + (y - strip.y) * uy
+            across = -(x - strip.x) * uy + (y - strip.y) * ux
+            clear = self.params.radius + spec.base_m / 2 + 0.02
+            if abs(along) > strip.length / 2 + self.params.radius or abs(across) >= clear:
+                continue
+            shift = math.copysign(clear, across if across else 1.0) - across
+            x, y = x - shift * uy, y + shift * ux
+        return Pose2D(x, y, pose.yaw)
 
     # -- internals -------------------------------------------------------------------------------
     def _advance(self, n: int) -> None:

@@ -7,9 +7,14 @@ fast.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from app.pipeline.behaviour.recovery_trees import known_tree_names
+from app.pipeline.recovery.fmea import FmeaTable
 from app.runtime import InterventionAlreadyAcknowledged, InterventionNotFound, Run, RunState
 from app.scenario import Scenario
 
@@ -137,6 +142,39 @@ def test_threshold_met_shallowly_is_crossed_perpendicularly(map_path):
     assert "recovering" in details
     kinds = [e.kind for e in run.bus.history()]
     assert kinds.count("recovery_started") == kinds.count("recovery_finished") == 2
+
+
+def without_doorway_row() -> FmeaTable:
+    """The bundled table minus the doorway row: nothing heads a shallow meeting off, so the
+    robot strands on the threshold as it does with the pipeline off."""
+    data = json.loads((Path(__file__).resolve().parents[2] / "fmea.json").read_text())
+    data["rows"] = [row for row in data["rows"] if row["cause"] != "doorway_boundary"]
+    return FmeaTable.from_dict(data, known_trees=known_tree_names())
+
+
+WIDE_DOOR_MAP = Path(__file__).resolve().parents[1] / "api" / "two_rooms.txt"
+"""Two rooms joined by a two-cell door in a wall across the map: its threshold strands the robot
+on its belly (both wheel drops on), where this module's map's door stops it some other way."""
+
+
+def test_stranded_on_a_threshold_is_high_centred_not_a_flip():
+    scenario = Scenario.from_dict(
+        {"map": str(WIDE_DOOR_MAP), "anomalies": [{"type": "doorway", "cell": [3, 7]}]}
+    )
+    result = Run(scenario, fmea=without_doorway_row()).run_to_end().to_dict()
+    assert result["success"] and result["coverage"] == 1.0
+    causes = {d["cause"] for d in result["detections"]}
+    assert "high_centred" in causes and "wheels_off_ground" not in causes
+    stranded = [r for r in result["recoveries"] if r["cause"] == "high_centred"]
+    assert stranded and all(r["tree"] == "back_off_and_cross_perpendicularly" for r in stranded)
+    assert all(r["details"]["doorway"] for r in stranded)
+    # The sim's robot does not get off the ridge by itself: the sensed check fails, and the
+    # person is asked to help with a stranding, never to set the robot upright.
+    assert all(r["outcome"] == "failed" for r in stranded)
+    assert result["interventions"]
+    for intervention in result["interventions"]:
+        assert intervention["cause"] == "high_centred"
+        assert "upright" not in intervention["message"]
 
 
 def test_cable_on_the_route_is_really_pushed_away(map_path):
