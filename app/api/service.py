@@ -20,7 +20,6 @@ import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
-from dataclasses import dataclass
 from typing import Any
 
 from app.anomalies import ANOMALY_KINDS, PlacementError, PlacementRequest
@@ -28,6 +27,14 @@ from app.anomalies.base import check_request_cell
 from app.api import convert
 from app.api import schemas as s
 from app.api.errors import InvalidInput, NotFound, WrongState
+from app.api.live import (
+    RunRecord,
+    api_state,
+    save_event,
+    snapshot_of,
+    stored_summary,
+    summary_of,
+)
 from app.api.map_catalog import MapCatalog
 from app.config import Settings, Speed
 from app.maps import Doorway, GridMap, MapError
@@ -41,7 +48,6 @@ from app.runtime import (
     InterventionNotFound,
     Run,
     RunEnded,
-    RunSnapshot,
     RunState,
 )
 from app.runtime.build import load_run_fmea
@@ -50,18 +56,6 @@ from app.store import FILE_NAME, RunStore
 from app.view import SceneFrame, frame_from_snapshot
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class _RunRecord:
-    id: str
-    request: s.RunRequest
-    scenario: Scenario
-    run: Run
-    speed: Speed
-    started_at: float
-    ended_at: float | None = None
-    stopped: bool = False
 
 
 class RunService:
@@ -77,7 +71,7 @@ class RunService:
         if store is None:
             store = RunStore(settings.data_dir / FILE_NAME, queue_size=settings.store_queue)
         self.store = store
-        self._current: _RunRecord | None = None
+        self._current: RunRecord | None = None
         # Ids stay unique across restarts: they go on from the history's highest.
         self._ids = itertools.count(self.store.last_number() + 1)
         self.bus = EventBus(history=0)
@@ -177,7 +171,7 @@ class RunService:
             elif previous is not None:
                 self._end(previous, stopped=False)
             number = next(self._ids)
-            record = _RunRecord(
+            record = RunRecord(
                 id=f"run-{number}",
                 request=request,
                 scenario=scenario,
@@ -193,9 +187,9 @@ class RunService:
             # Committed before the run publishes anything: a history page always holds it.
             self.store.flush(self.settings.command_timeout_s)
         run.start(None if speed == "max" else float(speed))
-        return self._summary(record)
+        return summary_of(record)
 
-    def _end(self, record: _RunRecord, *, stopped: bool) -> None:
+    def _end(self, record: RunRecord, *, stopped: bool) -> None:
         """Stop a run's owner thread; `stopped` records that a person ended it."""
         run = record.run
         if stopped and not run.finished:
@@ -224,9 +218,9 @@ class RunService:
         rows, total = self.store.list_runs(limit=limit, offset=offset, newest_first=newest_first)
         current = self._current
         return [
-            self._summary(current)
+            summary_of(current)
             if current is not None and row["id"] == current.id
-            else _stored_summary(row)
+            else stored_summary(row)
             for row in rows
         ], total
 
@@ -234,10 +228,10 @@ class RunService:
         row = self.store.get_run(run_id)
         current = self._current
         if current is not None and current.id == run_id:
-            summary = self._summary(current)
+            summary = summary_of(current)
             scenario = current.scenario.to_dict()
         elif row is not None:
-            summary, scenario = _stored_summary(row), row["scenario"]
+            summary, scenario = stored_summary(row), row["scenario"]
         else:
             raise NotFound(f"run_id: no run with id {quote(run_id)}", field="run_id")
         return s.RunDetail(
@@ -260,18 +254,18 @@ class RunService:
         record = self._current
         if record is None:
             return None, "idle"
-        return record.id, str(self._state(record))
+        return record.id, str(api_state(record))
 
     # -- current run -------------------------------------------------------------------------
-    def _require(self, *, live: bool = False) -> _RunRecord:
+    def _require(self, *, live: bool = False) -> RunRecord:
         record = self._current
         if record is None:
             raise WrongState("no active run: start one with POST /api/runs")
         if live and record.run.finished:
-            raise WrongState(f"run {record.id} has ended ({self._state(record)}); start a new one")
+            raise WrongState(f"run {record.id} has ended ({api_state(record)}); start a new one")
         return record
 
-    def _command(self, record: _RunRecord, name: str, *args: Any) -> Any:
+    def _command(self, record: RunRecord, name: str, *args: Any) -> Any:
         """Run a command on the owner thread and wait for the snapshot that follows it, so a
         read right after a change (GET after POST) sees the change."""
         run = record.run
@@ -283,7 +277,7 @@ class RunService:
             raise WrongState(f"run {record.id} did not answer {name!r} in time") from None
         except RunEnded:
             raise WrongState(
-                f"run {record.id} has ended ({self._state(record)}); start a new one"
+                f"run {record.id} has ended ({api_state(record)}); start a new one"
             ) from None
         deadline = time.monotonic() + 1.0
         while run.snapshot is before and not run.finished and time.monotonic() < deadline:
@@ -291,32 +285,32 @@ class RunService:
         return result
 
     def snapshot(self) -> s.RunSnapshot:
-        return self._snapshot(self._require())
+        return snapshot_of(self._require())
 
     def pause(self) -> s.RunSnapshot:
         record = self._require(live=True)
         if record.run.snapshot.state is RunState.PAUSED:
             raise WrongState(f"run {record.id} is already paused")
         self._command(record, "pause")
-        return self._snapshot(record)
+        return snapshot_of(record)
 
     def resume(self) -> s.RunSnapshot:
         record = self._require(live=True)
         if record.run.snapshot.state is not RunState.PAUSED:
             raise WrongState(f"run {record.id} is not paused")
         self._command(record, "resume")
-        return self._snapshot(record)
+        return snapshot_of(record)
 
     def stop(self) -> s.RunSnapshot:
         record = self._require(live=True)
         self._end(record, stopped=True)
-        return self._snapshot(record)
+        return snapshot_of(record)
 
     def set_speed(self, speed: Speed) -> s.RunSnapshot:
         record = self._require(live=True)
         self._command(record, "set_speed", None if speed == "max" else float(speed))
         record.speed = speed
-        return self._snapshot(record)
+        return snapshot_of(record)
 
     def add_anomaly(self, request: s.AnomalyRequest) -> s.AnomalyPlaced:
         record = self._require(live=True)
@@ -427,11 +421,11 @@ class RunService:
         )
 
     # -- the run history ---------------------------------------------------------------------
-    def _row(self, record: _RunRecord) -> dict[str, Any]:
+    def _row(self, record: RunRecord) -> dict[str, Any]:
         """The run's summary as history columns."""
-        return self._summary(record).model_dump(mode="json", exclude={"id"})
+        return summary_of(record).model_dump(mode="json", exclude={"id"})
 
-    def _progress(self, record: _RunRecord) -> dict[str, Any]:
+    def _progress(self, record: RunRecord) -> dict[str, Any]:
         """What the history asks before each commit (on its writer thread: snapshot only)."""
         snap = record.run.snapshot
         return {
@@ -450,38 +444,7 @@ class RunService:
             return
         try:
             message = self._event_message(event)
-            kind, data = message["type"], message["data"]
-            urgent = kind in ("state_changed", "run_finished")
-            self.store.add_event(
-                record.id, kind, message["sim_time"], message["wall_time"], data, urgent=urgent
-            )
-            if not urgent:
-                return
-            state = str(data.get("state"))
-            stopped = record.stopped and state == RunState.ERROR
-            if kind == "state_changed":
-                detail = data.get("detail") or None
-                self.store.update_run(
-                    record.id,
-                    state=s.STOPPED if stopped else state,
-                    detail=convert.STOPPED_DETAIL if stopped else detail,
-                )
-            else:
-                # On the owner thread the live result is safe to read, and the snapshot is a
-                # tick behind; the end is saved now, not when the next run replaces this one.
-                result = record.run.result()
-                self.store.unwatch(record.id)  # its snapshot would be older than the result
-                self.store.update_run(
-                    record.id,
-                    state=s.STOPPED if stopped else state,
-                    detail=convert.STOPPED_DETAIL if stopped else (result.detail or None),
-                    ended_at=message["wall_time"],
-                    sim_time=result.sim_time_s,
-                    coverage=result.coverage,
-                    recoveries=len(result.recoveries),
-                    interventions=len(result.interventions),
-                    result=convert.plain(result.to_dict()),
-                )
+            save_event(self.store, record, message)
         except Exception:  # the history must never stop a run
             log.exception("run history: event %s of run %s not recorded", event.kind, record.id)
 
@@ -517,7 +480,7 @@ class RunService:
         cached = self._snapshot_cache
         if cached is not None and all(a is b for a, b in zip(cached[0], key, strict=True)):
             return cached[1]
-        message = self._snapshot(record).model_dump(mode="json")
+        message = snapshot_of(record).model_dump(mode="json")
         # The version changes with the content, not the clock: a paused run publishes a new
         # snapshot every tick, and one that differs only in wall time is not sent again, but
         # an anomaly placed or acknowledged while paused is.
@@ -533,77 +496,5 @@ class RunService:
             grid, _ = self._grid(self.default_map)
             return frame_from_snapshot(grid, None, "idle", None)
         return frame_from_snapshot(
-            record.run.grid, record.id, str(self._state(record)), record.run.snapshot
+            record.run.grid, record.id, str(api_state(record)), record.run.snapshot
         )
-
-    # -- conversions -------------------------------------------------------------------------
-    def _state(self, record: _RunRecord) -> s.ApiRunState:
-        state = record.run.snapshot.state
-        if record.stopped and state is RunState.ERROR:
-            return s.STOPPED
-        return state
-
-    def _snapshot(self, record: _RunRecord) -> s.RunSnapshot:
-        snap: RunSnapshot = record.run.snapshot
-        x, y, yaw = snap.pose
-        grid = record.run.grid
-        return s.RunSnapshot(
-            id=record.id,
-            map=record.scenario.map,
-            map_name=grid.name,
-            state=self._state(record),
-            detail=convert.detail(snap, record.stopped),
-            sim_time=snap.sim_time,
-            wall_time=snap.wall_time,
-            coverage=snap.coverage,
-            cleaned_cells=snap.cleaned_cells,
-            reachable_cells=snap.reachable_cells,
-            pose=s.Pose(x=x, y=y, yaw=yaw, cell=grid.world_to_cell(x, y), tilt=snap.tilt),
-            speed=record.speed,
-            real_time_factor=snap.real_time_factor,
-            active_tree=snap.active_tree or "",
-            anomalies=[
-                s.AnomalyInfo(
-                    id=a.id,
-                    type=a.type,
-                    cells=list(a.cells),
-                    added_at=a.added_at,
-                    auto_placed=a.auto_placed,
-                )  # fmt: skip
-                for a in snap.anomalies
-            ],
-            pending_interventions=[convert.intervention(i) for i in snap.pending_interventions],
-            recoveries=[convert.recovery(r) for r in snap.recoveries],
-            cleaned=sorted(snap.cleaned),
-            route_ahead=list(snap.route_ahead),
-        )
-
-    def _summary(self, record: _RunRecord) -> s.RunSummary:
-        """The live record's summary (the current run)."""
-        snap = record.run.snapshot
-        ended = record.ended_at
-        if ended is None and record.run.finished:
-            ended = snap.wall_time
-        return s.RunSummary(
-            id=record.id,
-            map=record.scenario.map,
-            map_name=record.run.grid.name,
-            seed=record.scenario.seed,
-            pipeline=record.scenario.pipeline,
-            replan=record.scenario.replan,
-            planner=record.scenario.planner or "default",
-            speed=record.speed,
-            state=self._state(record),
-            detail=convert.detail(snap, record.stopped),
-            started_at=record.started_at,
-            ended_at=ended,
-            sim_time=snap.sim_time,
-            coverage=snap.coverage,
-            recoveries=len(snap.recoveries),
-            interventions=len(snap.interventions),
-        )
-
-
-def _stored_summary(row: dict[str, Any]) -> s.RunSummary:
-    """A history row as the run list shows it."""
-    return s.RunSummary.model_validate({k: row[k] for k in s.RunSummary.model_fields})

@@ -159,6 +159,6 @@ def test_still_on_the_ridge_after_backing_off_the_recovery_fails_and_asks_honest
     assert record.outcome is ResponseOutcome.FAILED
     (intervention,) = ctl.interventions
     assert intervention.cause == "high_centred"
-    assert "back_off_and_cross_perpendicularly" in intervention.message
+    assert "stranded on a ridge" in intervention.message and "lift it off" in intervention.message
     assert "upright" not in intervention.message
     assert ctl.state is ResponderState.AWAITING_INTERVENTION

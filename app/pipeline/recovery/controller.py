@@ -20,8 +20,9 @@ cells; at once when it has none). A cause with a MANUAL solution (a flip during 
 pre-empts: the recovery is aborted and its detection queued again, to be planned afresh from
 the robot's new state. Among detections due together a cable lying in a waiting doorway goes
 first, then the FMEA severity, then the oldest. A response starts on the tick its detection is
-taken up; `latency_ticks` counts from the detection's own tick, queue wait included. What it keeps of each response and intervention is
-in `app.pipeline.recovery.records`; the events it publishes are in `app.pipeline.events`.
+taken up; `latency_ticks` counts from the detection's own tick, queue wait included. What it
+keeps of each response and intervention is in `app.pipeline.recovery.records`; the events it
+publishes are in `app.pipeline.events`.
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ from app.pipeline.events import (
     RecoveryFinishedEvent,
     RecoveryStartedEvent,
 )
+from app.pipeline.recovery.arbitration import DetectionQueue, priority, same_anomaly
 from app.pipeline.recovery.fmea import FmeaRow, FmeaTable, SolutionKind
 from app.pipeline.recovery.memory import DetectionMemory
 from app.pipeline.recovery.outcome import SweepChecker
@@ -59,10 +61,6 @@ from app.pipeline.recovery.records import (
 )
 from app.pipeline.recovery.responders import Responder, ResponseContext, ResponseError
 from app.pipeline.recovery.responders.manual import TREE as AWAIT_TREE
-
-QUEUE_LOOKAHEAD_CELLS = 3
-"""A queued detection with cells becomes due when they touch the robot's cell or one of its
-next this many planned cells (as the sensed ridge detectors report)."""
 
 MAX_SWEEPS = 2
 """Sweeps of one cable before a person is asked: the first, and one more when the check by
@@ -162,7 +160,7 @@ class RecoveryController:
         self._current: ResponseRecord | None = None
         self._pending: Intervention | None = None
         self._sim_time = 0.0
-        self._queue: list[Detection] = []
+        self._queue = DetectionQueue()
         self._detection_entries: dict[int, dict[str, Any]] = {}
         self.sweep_checker = SweepChecker(grid)
         self.memory = DetectionMemory()
@@ -224,12 +222,12 @@ class RecoveryController:
                 handling = "responding"
             elif d is avoided:
                 handling = "keep_clear"
-            elif self._same_anomaly(d, self._current.detection if self._current else None):
+            elif same_anomaly(d, self._current.detection if self._current else None):
                 handling = "merged"  # seen again while its own recovery runs
-            elif any(self._same_anomaly(d, q) for q in self._queue):
+            elif self._queue.holds(d):
                 handling = "merged"  # already waiting
             else:
-                self._queue.append(d)
+                self._queue.add(d)
                 handling = "queued"
             self._record_detection(d, handling)
             self.memory.remember(d)
@@ -251,65 +249,20 @@ class RecoveryController:
     @property
     def queued(self) -> tuple[Detection, ...]:
         """Detections waiting for the controller, oldest first."""
-        return tuple(self._queue)
-
-    def _same_anomaly(self, a: Detection, b: Detection | None) -> bool:
-        """Whether two detections are of one anomaly: same cause, and the same anomaly id, or
-        (sensed) cells within the memory's match radius of each other."""
-        if b is None or a.cause is not b.cause:
-            return False
-        if a.anomaly_id is not None or b.anomaly_id is not None:
-            return a.anomaly_id == b.anomaly_id
-        radius = self.memory.match_radius
-        near = {(r + dr, c + dc) for r, c in b.cells for dr in range(-radius, radius + 1)
-                for dc in range(-radius, radius + 1)}  # fmt: skip
-        return bool(near & set(a.cells)) or (not a.cells and not b.cells)
-
-    def _due(self, detection: Detection, obs: Observation) -> bool:
-        """A queued detection is acted on once it matters again: one with cells (a threshold,
-        a cable seen ahead) when the robot's cell or its next planned cells touch them, one
-        without (a lift, a stranding) or a reactive one (the brush caught something) at once."""
-        if not detection.cells or detection.evidence.get("rule") == "brush_load":
-            return True
-        cells = set(detection.cells)
-        ahead = (obs.cell, *obs.planned_cells[:QUEUE_LOOKAHEAD_CELLS])
-        return any(c in cells for c in ahead)
+        return self._queue.items
 
     def _serve_queue(self, obs: Observation) -> None:
-        due = [d for d in self._queue if self._due(d, obs)]
-        rows = {id(d): self.fmea.lookup(d.cause) for d in due}
-        for d in due:
-            if rows[id(d)] is None:  # its row was taken out of the table while it waited
-                self._queue.remove(d)
-        due = [d for d in due if rows[id(d)] is not None]
-        if not due:
+        found = self._queue.next_due(obs, self.fmea.lookup)
+        if found is None:
             return
-        pick = max(due, key=lambda d: self._priority(d, rows[id(d)], due))  # type: ignore[arg-type]
-        self._queue.remove(pick)
+        pick, row = found
         self._mark(pick, "dequeued_at", obs.sim_time)
         if self._already_moved(pick):
             self._mark(pick, "handling", "keep_clear")
             self._avoid(pick)
             return
         self._mark(pick, "handling", "responding")
-        row = rows[id(pick)]
-        assert row is not None
         self._respond(pick, row, obs)
-
-    def _priority(
-        self, d: Detection, row: FmeaRow, others: Sequence[Detection]
-    ) -> tuple[int, int, int]:
-        """Order among detections due together: a cable lying in a doorway that also waits is
-        moved before the doorway is crossed; then the FMEA severity; then the oldest."""
-        blocks_door = d.cause is Cause.CABLE and any(
-            o.cause is Cause.DOORWAY_BOUNDARY and self._touch(d.cells, o.cells) for o in others
-        )
-        return (int(blocks_door), row.severity.level.rank, -d.tick)
-
-    @staticmethod
-    def _touch(a: Sequence[Cell], b: Sequence[Cell]) -> bool:
-        near = {(r + dr, c + dc) for r, c in b for dr in (-1, 0, 1) for dc in (-1, 0, 1)}
-        return any(c in near for c in a)
 
     def _mark(self, detection: Detection, key: str, value: Any) -> None:
         entry = self._detection_entries.get(id(detection))
@@ -351,7 +304,7 @@ class RecoveryController:
         if not answered:
             return None
         found = [d for d, _ in answered]
-        return max(answered, key=lambda pair: self._priority(pair[0], pair[1], found)[:2])[0]
+        return max(answered, key=lambda pair: priority(pair[0], pair[1], found)[:2])[0]
 
     def _record_detection(self, d: Detection, handling: str) -> None:
         entry = d.to_dict()
@@ -388,11 +341,10 @@ class RecoveryController:
             self._finish(ResponseOutcome.ABORTED)
             if aborted.row.solution.kind is SolutionKind.BT and aborted.detection is not detection:
                 # Pre-empted (a flip): planned again from the robot's new state once it is due.
-                self._queue.insert(0, aborted.detection)
+                self._queue.add(aborted.detection, first=True)
                 self._mark(aborted.detection, "requeued_at", obs.sim_time)
         # Detections of the same anomaly waiting in the queue are answered by this response.
-        for waiting in [q for q in self._queue if self._same_anomaly(q, detection)]:
-            self._queue.remove(waiting)
+        for waiting in self._queue.take_same(detection):
             self._mark(waiting, "handling", "merged")
         if self._pending is not None and self._pending.acknowledged:
             self._pending = None
@@ -442,6 +394,7 @@ class RecoveryController:
         if attempt > 1:
             record.details["attempt"] = attempt
         record.keep_clear = plan.keep_clear
+        record.failure_message = plan.failure_message
         if plan.intervention is not None:
             self._hold_still()
             self._raise(plan.intervention, record)
@@ -505,7 +458,8 @@ class RecoveryController:
             return
         self._fail(
             ResponseOutcome.FAILED,
-            f"Recovery '{record.tree}' for {record.detection.cause.value} failed: please help "
+            record.failure_message
+            or f"Recovery '{record.tree}' for {record.detection.cause.value} failed: please help "
             "the robot, then acknowledge",
         )
 

@@ -51,6 +51,7 @@ class ResponseRecord:
     traversed_cells: tuple[Cell, ...] = ()
     details: dict[str, Any] = field(default_factory=dict)
     keep_clear: bool = False
+    failure_message: str | None = None
     outcome: ResponseOutcome = ResponseOutcome.RUNNING
     finished_at: float | None = None
     intervention_id: int | None = None

@@ -85,6 +85,8 @@ class ResponsePlan:
     details: dict[str, Any] = field(default_factory=dict)
     intervention: str | None = None
     keep_clear: bool = False
+    failure_message: str | None = None
+    """What to ask the person if the tree fails (None: the controller's generic request)."""
 
 
 class Responder(Protocol):

@@ -154,6 +154,10 @@ class HighCentredResponder:
             instructions=tuple(instructions),
             traversed_cells=tuple(cleaned_along(grid, points)),
             details=details,
+            failure_message=(
+                f"The robot is stranded on a ridge at cell {list(ctx.robot_cell)} and could not "
+                "back off it: please lift it off the ridge, then acknowledge"
+            ),
         )
 
     def _crossing(
