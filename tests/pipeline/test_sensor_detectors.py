@@ -22,7 +22,13 @@ from app.pipeline.detection.base import Cause, Detection, DetectionSource, Obser
 from app.pipeline.detection.cable import BrushLoadDetector, CableDetector
 from app.pipeline.detection.floor import FloorProfile, WallProximity, floor_points
 from app.pipeline.detection.oracle import OracleDetector
-from app.pipeline.detection.ridges import RAISED_MAX_M, RAISED_MIN_M, RidgeSensor
+from app.pipeline.detection.ridges import (
+    RAISED_MAX_M,
+    RAISED_MIN_M,
+    RidgeSensor,
+    RidgeTrack,
+    RidgeVerdict,
+)
 from app.pipeline.detection.stranding import HighCentredDetector
 from app.pipeline.detection.threshold import ThresholdDetector
 from app.pipeline.detection.wheels import WheelsOffGroundDetector
@@ -217,6 +223,39 @@ def test_a_kinked_cable_across_a_doorways_far_side_is_a_cable():
         # Its cells hold where it was sensed (its ends are out of view, so they go on along
         # the sensed leg's line as well).
         assert len(set(hit.cells) & cells_along(GRID, np.array(cable))) >= 2
+
+
+def _track(track_id: int, xy: list[tuple[float, float]], verdict: RidgeVerdict | None = None):
+    pts = np.array([(x, y, 0.012) for x, y in xy])
+    track = RidgeTrack(track_id, 0.0, 0.1, sweeps=[pts[: len(pts) // 2], pts[len(pts) // 2 :]])
+    track.run, track.confirmed, track.verdict = 2, True, verdict
+    return track
+
+
+def _fragment(x0: float) -> list[tuple[float, float]]:
+    """A 2 cm piece of the threshold's near flank whose few points happen to run at -39
+    degrees (measured in MuJoCo: a 1.8 cm threshold met at 69 degrees)."""
+    u = (math.cos(math.radians(-39)), math.sin(math.radians(-39)))
+    return [(x0 + k * 0.004 * u[0], STRIP.y - 0.01 + k * 0.004 * u[1]) for k in range(6)]
+
+
+def test_a_short_piece_of_a_threshold_is_judged_with_the_rest_of_it():
+    # Met at a slant, the array saw the threshold as a long piece and, 11 cm on along it, a
+    # 2 cm one; the short one's own direction is noise, it missed the door's line and was
+    # called a cable, whose line was carried on 2 m diagonally across the room.
+    sensor = RidgeSensor(GRID)
+    long_piece = _track(1, [(STRIP.x - 0.20 + 0.01 * k, STRIP.y - 0.012) for k in range(15)])
+    piece = _track(2, _fragment(STRIP.x + 0.05))
+    sensor.tracks = [long_piece, piece]
+    sensor._judge(piece)
+    assert piece.verdict is RidgeVerdict.THRESHOLD
+    assert piece.doorway == DOOR
+    assert piece.line is not None and abs(piece.line.direction[1]) < math.sin(math.radians(5))
+    # Alone, or beside a piece already called a cable, it stays a cable.
+    for others in ([], [_track(3, long_piece.points[:, :2].tolist(), RidgeVerdict.CABLE)]):
+        sensor.tracks = [*others, piece := _track(2, _fragment(STRIP.x + 0.05))]
+        sensor._judge(piece)
+        assert piece.verdict is RidgeVerdict.CABLE
 
 
 # -- walls and noise -------------------------------------------------------------------------

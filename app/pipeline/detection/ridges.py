@@ -92,6 +92,11 @@ sim's is 6 cm wide at the base); a cable on a doorway's far side lies beyond."""
 DOOR_ANGLE_TOL_RAD = math.radians(25.0)
 """...and it runs along the doorway's wall within this angle (a threshold lies jamb to jamb)."""
 
+DIRECTION_MIN_M = 0.06
+"""A ridge whose points span less than this along their line has no direction of its own (the
+ridge's 2 cm flank band and the range noise swamp it): in a doorway's opening it is judged with
+the other pieces seen there (`RidgeSensor._doorway_of_pieces`)."""
+
 
 @dataclass(frozen=True)
 class DoorOpening:
@@ -369,11 +374,43 @@ class RidgeSensor:
         if len(pts) >= LINE_MIN_POINTS:
             track.line = RidgeLine.fit(pts[:, :2])
         door = self._doorway_of_line(track.line, pts) if track.line is not None else None
+        if door is None and (track.line is None or track.line.length_m < DIRECTION_MIN_M):
+            door = self._doorway_of_pieces(track)
         if door is not None and track.line is not None and track.line.straight():
             track.verdict = RidgeVerdict.THRESHOLD
             track.doorway = door
         else:
             track.verdict = RidgeVerdict.CABLE
+
+    def _doorway_of_pieces(self, track: RidgeTrack) -> Doorway | None:
+        """The doorway of a piece too short to have a direction of its own, judged along with
+        the other live, not-cable pieces in the same opening; sets the track's line to theirs.
+
+        Met at a slant, a threshold is seen in pieces a few centimetres long: alone, such a
+        piece's fitted direction is noise, it missed the door's line and was called a cable.
+        """
+        pts = track.points[:, :2]
+        for opening in self.openings:
+            if opening.holds(pts).mean() < DOOR_POINT_SHARE:
+                continue
+            pieces = [pts] + [
+                t.points[:, :2]
+                for t in self.tracks
+                if t is not track
+                and t.verdict is not RidgeVerdict.CABLE
+                and len(t.points)
+                and opening.holds(t.points[:, :2]).mean() >= DOOR_POINT_SHARE
+            ]
+            union = np.concatenate(pieces)
+            if len(pieces) < 2 or len(union) < LINE_MIN_POINTS:
+                continue
+            line = RidgeLine.fit(union)
+            if line.length_m < DIRECTION_MIN_M or not line.straight():
+                continue
+            if _line_angle(line.yaw, opening.yaw) <= DOOR_ANGLE_TOL_RAD:
+                track.line = line
+                return opening.doorway
+        return None
 
     def _doorway_of_line(self, line: RidgeLine, pts: np.ndarray) -> Doorway | None:
         for opening in self.openings:
