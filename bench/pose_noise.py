@@ -82,8 +82,12 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=2, help="parallel runs (processes)")
     args = parser.parse_args()
     jobs = [(case, level) for case in args.cases for level in args.levels]
+    rows = []
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        rows = list(pool.map(bench_one, jobs))
+        # Each run takes minutes: say so as each ends, on stderr.
+        for row in pool.map(bench_one, jobs):
+            rows.append(row)
+            print(f"done: {json.dumps(row)}", file=sys.stderr, flush=True)
     print(
         f"{'case':9s} {'noise m':>7s} {'head rad':>8s} {'ok':>3s} {'cov':>6s} {'state':>7s} "
         f"{'sim s':>7s} {'wall s':>6s} {'rec':>5s} {'int':>3s}  detections / failure"
