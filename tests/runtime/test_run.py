@@ -134,6 +134,7 @@ def test_run_cli_json_and_bad_scenario(map_path, tmp_path, capsys):
         "recoveries",
         "interventions",
         "detections",
+        "missed_cells",
     }
     assert out["failure_reason"] == "wheels_off_ground"
     bad = tmp_path / "bad.json"
