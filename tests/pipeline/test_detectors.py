@@ -101,9 +101,14 @@ def test_oracle_set_anomalies_keeps_state_and_resolve_stops_watching():
     o = OracleDetector(Cause.CABLE, [cable, DOOR])
     assert [a.anomaly_id for a in o.anomalies] == ["c"]  # other causes are not its business
     assert o.detect(obs(cell=(0, 2), planned=((1, 2), (2, 2)))) is not None
+    o.set_anomalies([InjectedAnomaly("c", Cause.CABLE, {(2, 2), (2, 3)})])
+    assert o.detect(obs(cell=(1, 2), planned=((2, 2), (3, 2)))) is None  # same episode
+    # Moved (pushed): it fires again on its new cells, even with the robot standing on it.
     moved = InjectedAnomaly("c", Cause.CABLE, {(3, 2), (3, 3)})
     o.set_anomalies([moved])
-    assert o.detect(obs(cell=(1, 2), planned=((2, 2), (3, 2)))) is None  # same episode
+    again = o.detect(obs(cell=(3, 3), planned=((3, 2),)))
+    assert again is not None and set(again.cells) == moved.cells
+    assert o.detect(obs(cell=(3, 3), planned=((3, 2),))) is None  # once per move
     o.detect(obs(cell=(0, 0), planned=((0, 1),)))
     o.resolve("c")
     assert o.detect(obs(cell=(1, 2), planned=((2, 2), (3, 2)))) is None

@@ -39,6 +39,8 @@ class _Watch:
     anomaly: InjectedAnomaly
     armed: bool = True
     resolved: bool = False
+    fired_cells: frozenset[Cell] | None = None
+    """The anomaly's cells when this watch last fired."""
 
 
 class OracleDetector:
@@ -50,8 +52,11 @@ class OracleDetector:
     a doorway is crossed by the recovery exactly as often as the coverage route crosses it.
 
     Per anomaly it fires once per episode and re-arms when neither the robot's cell nor its next
-    `lookahead` planned cells touch the anomaly. `resolve` stops watching an anomaly that a
-    recovery has dealt with for good (a cable pushed out of the way).
+    `lookahead` planned cells touch the anomaly, or when the anomaly lies in other cells than
+    when it last fired (a pushed cable): then it fires even with the robot standing on it, as
+    the route goes on over it (a sweep ends beside or on the cable's new place, and its dragged
+    tail lay along the next route). `resolve` stops watching an anomaly for good (a person took
+    it away).
     """
 
     def __init__(
@@ -76,8 +81,7 @@ class OracleDetector:
     def set_anomalies(self, anomalies: Iterable[InjectedAnomaly]) -> None:
         """Replace the anomaly list (injected, removed or moved); other causes are ignored.
 
-        Episode and resolved state are kept for ids that stay, so a cable whose cells are
-        refreshed while the robot pushes it does not fire again.
+        Episode and resolved state are kept for ids that stay.
         """
         watches: dict[str, _Watch] = {}
         for anomaly in anomalies:
@@ -87,7 +91,9 @@ class OracleDetector:
             if old is None:
                 watches[anomaly.anomaly_id] = _Watch(anomaly)
             else:
-                watches[anomaly.anomaly_id] = _Watch(anomaly, old.armed, old.resolved)
+                watches[anomaly.anomaly_id] = _Watch(
+                    anomaly, old.armed, old.resolved, old.fired_cells
+                )
         self._watches = watches
 
     def resolve(self, anomaly_id: str) -> None:
@@ -113,9 +119,13 @@ class OracleDetector:
             if entering is None and not on_it:
                 watch.armed = True
                 continue
-            if fired is not None or not watch.armed or on_it or entering is None:
+            moved = watch.fired_cells is not None and cells != watch.fired_cells
+            if moved:
+                watch.armed = True
+            if fired is not None or not watch.armed or entering is None or (on_it and not moved):
                 continue
             watch.armed = False
+            watch.fired_cells = cells
             fired = Detection(
                 cause=self.cause,
                 cells=tuple(sorted(cells)),
