@@ -126,7 +126,6 @@ def test_a_whole_scenario_runs_with_ground_truth_guarded(guarded, tmp_path, dete
     )
     result = Run(scenario).run_to_end().to_dict()
     (truth,) = guarded
-    print(result["success"], result["failure_reason"], result["coverage"], result["sim_time_s"])
     if detection == "oracle":
         assert truth.reads["oracle"] > 0
     else:
