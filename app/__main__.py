@@ -10,9 +10,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from app import plan_cli, run_cli, serve_cli
+from app import eval_cli, plan_cli, run_cli, serve_cli
 
-_MODULES = (serve_cli, plan_cli, run_cli)
+_MODULES = (serve_cli, plan_cli, run_cli, eval_cli)
 DEFAULT_COMMAND = ["serve"]
 """`python -m app` serves the bundled default map."""
 
