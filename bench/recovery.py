@@ -29,10 +29,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from run import open_floor_cable  # noqa: E402
-
+from app.eval.placement import open_floor_cable  # noqa: E402
 from app.maps import bundled_map_names, find_doorways, load_map  # noqa: E402
 from app.runtime import Run  # noqa: E402
 from app.scenario import Scenario  # noqa: E402

@@ -16,65 +16,26 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from app.anomalies.doorway import threshold_strip  # noqa: E402
+from app.eval import placement  # noqa: E402
 from app.maps import GridMap, bundled_map_names, find_doorways, load_map  # noqa: E402
 from app.runtime import Run  # noqa: E402
 from app.scenario import Scenario  # noqa: E402
 
-STRANDS_BELOW_DEG = 56.0
-"""DESIGN.md section 4: the calibrated threshold strands the robot below about 56-60 degrees."""
+STRANDS_BELOW_DEG = placement.STRANDS_BELOW_DEG
 
 
 def strip_crossings(grid: GridMap, trace: list[tuple[float, float]]) -> list[dict]:
     """Each time the robot's centre crossed a doorway's strip line: the door and the angle."""
-    out = []
-    for door in find_doorways(grid):
-        strip = threshold_strip(grid, door)
-        (ax, ay), (bx, by) = strip.endpoints()
-        ux, uy = math.cos(strip.yaw), math.sin(strip.yaw)
-        nx, ny = -uy, ux
-        for (x0, y0), (x1, y1) in zip(trace, trace[1:], strict=False):
-            s0 = (x0 - strip.x) * nx + (y0 - strip.y) * ny
-            s1 = (x1 - strip.x) * nx + (y1 - strip.y) * ny
-            if s0 == s1 or (s0 > 0) == (s1 > 0):
-                continue
-            t = s0 / (s0 - s1)
-            px, py = x0 + t * (x1 - x0), y0 + t * (y1 - y0)
-            along = (px - strip.x) * ux + (py - strip.y) * uy
-            if abs(along) > strip.length / 2:
-                continue
-            dx, dy = x1 - x0, y1 - y0
-            angle = math.degrees(math.acos(min(1.0, abs(dx * nx + dy * ny) / math.hypot(dx, dy))))
-            out.append({"door": [list(c) for c in door.cells], "angle_deg": round(90 - angle, 1)})
-        del ax, ay, bx, by
-    return out
-
-
-def open_floor_cable(grid: GridMap) -> list[list[int]]:
-    """Six cells in a vertical line of open floor (free on both sides), away from the dock."""
-    doors = {c for d in find_doorways(grid) for c in d.cells}
-    dr, dc = grid.dock
-    for r0 in range(grid.rows - 6):
-        for c in range(1, grid.cols - 1):
-            cells = [(r0 + k, c) for k in range(6)]
-            if abs(r0 + 3 - dr) + abs(c - dc) < 6:
-                continue
-            if all(
-                grid.is_reachable(x)
-                and grid.is_reachable((x[0], x[1] - 1))
-                and grid.is_reachable((x[0], x[1] + 1))
-                and x not in doors
-                for x in cells
-            ):
-                return [list(x) for x in cells]
-    raise ValueError(f"{grid.name}: no open floor for a 6-cell cable")
+    return [
+        {"door": [list(c) for c in x.door.cells], "angle_deg": x.angle_deg}
+        for x in placement.strip_crossings(grid, trace)
+    ]
 
 
 def run(scenario: dict, trace: list | None = None) -> tuple[Run, dict, float]:
@@ -118,7 +79,7 @@ def bench_map(name: str, failures: bool) -> dict:
         cases = {
             "flip": [{"type": "flip", "at_s": 30}],
             "doorways": doors,
-            "cable": [{"type": "cable", "cells": open_floor_cable(grid)}],
+            "cable": [{"type": "cable", "cells": placement.open_floor_cable(grid)}],
         }
         for case, anomalies in cases.items():
             _, res, _ = run({"map": name, "pipeline": False, "anomalies": anomalies})

@@ -215,6 +215,27 @@ def _open_floor(grid: GridMap, cell: Cell, along: Cell, doors: set[Cell]) -> boo
     )
 
 
+def open_floor_cable(grid: GridMap) -> list[list[int]]:
+    """Six cells in a vertical line of open floor (free on both sides), away from the dock:
+    a cable placed from the map alone, for benchmarks that have no driven path."""
+    doors = {c for d in find_doorways(grid) for c in d.cells}
+    dr, dc = grid.dock
+    for r0 in range(grid.rows - CABLE_CELLS):
+        for c in range(1, grid.cols - 1):
+            cells = [(r0 + k, c) for k in range(CABLE_CELLS)]
+            if abs(r0 + CABLE_CELLS // 2 - dr) + abs(c - dc) < CABLE_CELLS:
+                continue
+            if all(
+                grid.is_reachable(x)
+                and grid.is_reachable((x[0], x[1] - 1))
+                and grid.is_reachable((x[0], x[1] + 1))
+                and x not in doors
+                for x in cells
+            ):
+                return [list(x) for x in cells]
+    raise ValueError(f"{grid.name}: no open floor for a {CABLE_CELLS}-cell cable")
+
+
 def place_flip(rng: random.Random | None = None) -> AnomalyPlacement:
     at_s = FLIP_AT_S + (round(rng.uniform(0, FLIP_JITTER_S), 1) if rng is not None else 0.0)
     return AnomalyPlacement({"type": "flip", "at_s": at_s}, f"flip at {at_s:.0f} s")
