@@ -11,10 +11,12 @@ import importlib.metadata
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Request, Response
+from fastapi.responses import FileResponse
 
 from app.api import schemas as s
 from app.api.deps import ServiceDep, SettingsDep
 from app.api.security import is_loopback
+from app.eval.catalog import MEDIA_TYPES
 
 router = APIRouter(prefix="/api")
 
@@ -253,3 +255,51 @@ def tree(service: ServiceDep) -> s.TreeInfo:
 def acknowledge(intervention_id: str, service: ServiceDep) -> s.InterventionInfo:
     """Acknowledge a manual-intervention request (the person has, e.g., set the robot upright)."""
     return service.acknowledge(intervention_id)
+
+
+# -- evaluations (python -m app eval) --------------------------------------------------------
+@router.get(
+    "/evaluations", response_model=list[s.EvaluationInfo], tags=["evaluations"], responses=_errors()
+)
+def list_evaluations(service: ServiceDep) -> list[s.EvaluationInfo]:
+    """The evaluations in the data folder (`VACUUM_DATA_DIR`), newest first."""
+    return service.evaluations()
+
+
+@router.get(
+    "/evaluations/{name}",
+    response_model=s.EvaluationDetail,
+    tags=["evaluations"],
+    responses=_errors(404, 409),
+)
+def get_evaluation(name: str, service: ServiceDep) -> s.EvaluationDetail:
+    """An evaluation's rows (its results.json)."""
+    return service.evaluation(name)
+
+
+@router.get(
+    "/evaluations/{name}/files/{path:path}",
+    tags=["evaluations"],
+    response_class=FileResponse,
+    responses={200: {"description": "The file"}, **_errors(404)},
+)
+def evaluation_file(name: str, path: str, service: ServiceDep) -> FileResponse:
+    """One of an evaluation's files: tables.md, results.json, results.csv, summary.png,
+    runs/ROW.png or scenarios/ROW.json."""
+    found = service.evaluation_file(name, path)
+    return FileResponse(found, media_type=MEDIA_TYPES.get(found.suffix, "application/octet-stream"))
+
+
+@router.post(
+    "/evaluations/{name}/rows/{row}/run",
+    response_model=s.RunSummary,
+    status_code=201,
+    tags=["evaluations"],
+    responses=_errors(404, 422, write=True),
+)
+def rerun_evaluation_row(
+    name: str, row: str, service: ServiceDep, body: s.RowRunRequest | None = None
+) -> s.RunSummary:
+    """Run an evaluation's row again, live (its scenario file, anomalies included); a run
+    still active is stopped first."""
+    return service.start_evaluation_row(name, row, body.speed if body is not None else None)

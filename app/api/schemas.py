@@ -365,3 +365,32 @@ class EventMessage(BaseModel):
     sim_time: float
     wall_time: float
     data: dict[str, Any]
+
+
+class EvaluationInfo(BaseModel):
+    """An evaluation (`python -m app eval`) found in the data folder."""
+
+    name: str
+    modified: float
+    """Unix time its results were last written."""
+    runs: int
+    succeeded: int
+    maps: list[str]
+    detections: list[str]
+    has_tables: bool
+    has_summary: bool
+
+
+class EvaluationDetail(BaseModel):
+    """An evaluation's rows, as its results.json holds them."""
+
+    name: str
+    rows: list[dict[str, Any]]
+
+
+class RowRunRequest(BaseModel):
+    """How fast to run an evaluation's row again (the server's default when omitted)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    speed: SpeedValue | None = None

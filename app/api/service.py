@@ -21,6 +21,7 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from app.anomalies import ANOMALY_KINDS, PlacementError, PlacementRequest
@@ -30,6 +31,12 @@ from app.api import schemas as s
 from app.api.errors import InvalidInput, NotFound, WrongState
 from app.api.map_catalog import MapCatalog
 from app.config import Settings, Speed
+from app.eval.catalog import (
+    EvaluationNotFound,
+    evaluation_file,
+    evaluation_rows,
+    list_evaluations,
+)
 from app.maps import Doorway, GridMap, MapError
 from app.pipeline.events import Event, EventBus
 from app.pipeline.recovery.fmea import FmeaTable
@@ -142,22 +149,79 @@ class RunService:
     def anomaly_kinds(self) -> list[s.AnomalyKindInfo]:
         return [s.AnomalyKindInfo.model_validate(k.describe()) for k in ANOMALY_KINDS.values()]
 
+    # -- evaluations (python -m app eval) ----------------------------------------------------
+    def evaluations(self) -> list[s.EvaluationInfo]:
+        return [
+            s.EvaluationInfo.model_validate(e) for e in list_evaluations(self.settings.data_dir)
+        ]
+
+    def evaluation(self, name: str) -> s.EvaluationDetail:
+        try:
+            rows = evaluation_rows(self.settings.data_dir, name)
+        except EvaluationNotFound as exc:
+            raise NotFound(str(exc), field="name") from None
+        except (OSError, ValueError):
+            raise WrongState(
+                f"name: evaluation {quote(name)} is being written", field="name"
+            ) from None
+        return s.EvaluationDetail(name=name, rows=rows)
+
+    def evaluation_file(self, name: str, path: str) -> Path:
+        try:
+            return evaluation_file(self.settings.data_dir, name, path)
+        except EvaluationNotFound as exc:
+            raise NotFound(str(exc), field="path") from None
+
     # -- runs --------------------------------------------------------------------------------
     def start_run(self, request: s.RunRequest) -> s.RunSummary:
         map_name = self._source(request.map or self.default_map)
-        grid, _ = self._grid(map_name)
+        return self._launch(
+            request,
+            {
+                "map": map_name,
+                "seed": request.seed,
+                "pipeline": request.pipeline,
+                "replan": request.replan,
+                "planner": request.planner,
+                # A person is at the dashboard to acknowledge requests.
+                "auto_ack_s": None,
+            },
+        )
+
+    def start_evaluation_row(self, name: str, row: str, speed: Speed | None) -> s.RunSummary:
+        """Run an evaluation's row again, live: its scenario file, anomalies included, on a map
+        this server serves (the file names a map; the client only names the row)."""
         try:
-            scenario = Scenario.from_dict(
-                {
-                    "map": map_name,
-                    "seed": request.seed,
-                    "pipeline": request.pipeline,
-                    "replan": request.replan,
-                    "planner": request.planner,
-                    # A person is at the dashboard to acknowledge requests.
-                    "auto_ack_s": None,
-                }
-            )
+            path = evaluation_file(self.settings.data_dir, name, f"scenarios/{row}.json")
+            data = json.loads(path.read_text())
+        except EvaluationNotFound as exc:
+            raise NotFound(str(exc), field="row") from None
+        except (OSError, ValueError):
+            raise InvalidInput(
+                f"row: the scenario of {quote(row)} cannot be read", field="row"
+            ) from None
+        if not isinstance(data, dict) or not isinstance(data.get("map"), str):
+            raise InvalidInput(f"row: the scenario of {quote(row)} names no map", field="row")
+        try:
+            # A map this server loaded from the operator's own path keeps that path as its name.
+            source = self._maps.loaded(data["map"]).source
+        except KeyError:
+            source = self._source(data["map"])
+        data = {**data, "map": source, "auto_ack_s": None}
+        request = s.RunRequest(
+            map=data["map"],
+            seed=data.get("seed", 0),
+            pipeline=data.get("pipeline", True),
+            replan=data.get("replan", True),
+            planner=data.get("planner"),
+            speed=speed,
+        )
+        return self._launch(request, data)
+
+    def _launch(self, request: s.RunRequest, scenario_dict: dict[str, Any]) -> s.RunSummary:
+        grid, _ = self._grid(scenario_dict["map"])
+        try:
+            scenario = Scenario.from_dict(scenario_dict)
             table = self.fmea_table() if request.pipeline else None
             run = Run(
                 scenario,

@@ -7,6 +7,7 @@ import { buildDetection, renderDetection } from "./detection.js";
 import { connectEvents } from "./events.js";
 import { logEvent } from "./log.js";
 import { drawMap } from "./map.js";
+import { buildResults } from "./results.js";
 import { buildRun, renderRun } from "./run.js";
 import { setSnapshot, store, subscribe } from "./state.js";
 import { renderConnection, renderStatus } from "./status.js";
@@ -50,6 +51,7 @@ async function boot() {
   setSnapshot(health.run_id ? await api("GET", "/api/runs/current") : null);
   connectEvents({ onEvent, onStatus: renderConnection });
   startTree();
+  buildResults();
   window.addEventListener("resize", drawMap);
 }
 
