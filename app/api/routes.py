@@ -281,7 +281,13 @@ def get_evaluation(name: str, service: ServiceDep) -> s.EvaluationDetail:
     "/evaluations/{name}/files/{path:path}",
     tags=["evaluations"],
     response_class=FileResponse,
-    responses={200: {"description": "The file"}, **_errors(404)},
+    responses={
+        200: {
+            "description": "The file",
+            "content": {media.split(";")[0]: {} for media in MEDIA_TYPES.values()},
+        },
+        **_errors(404),
+    },
 )
 def evaluation_file(name: str, path: str, service: ServiceDep) -> FileResponse:
     """One of an evaluation's files: tables.md, results.json, results.csv, summary.png,
