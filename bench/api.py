@@ -15,50 +15,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import socket
 import statistics
-import subprocess
-import sys
 import threading
 import time
-from pathlib import Path
 
 import httpx
+from live_server import percentile, start_server
 from websockets.sync.client import connect
 
-ROOT = Path(__file__).resolve().parent.parent
-SERVE = (
-    "import argparse, sys; from app import serve_cli; p = argparse.ArgumentParser(); "
-    "serve_cli.register(p.add_subparsers()); a = p.parse_args(sys.argv[1:]); "
-    "raise SystemExit(a.func(a))"
-)
 ENDPOINTS = ("/api/runs/current", "/api/runs/current/tree", "/api/health", "/api/maps")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def start_server(map_name: str) -> tuple[subprocess.Popen, str]:
-    port, viser_port = free_port(), free_port()
-    cmd = [sys.executable, "-c", SERVE, "serve", "--map", map_name, "--port", str(port),
-           "--viser-port", str(viser_port), "--speed", "max"]  # fmt: skip
-    proc = subprocess.Popen(
-        cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=dict(os.environ)
-    )
-    base = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
-                return proc, base
-        except httpx.HTTPError:
-            time.sleep(0.1)
-    proc.kill()
-    raise RuntimeError("server did not start within 60 s")
 
 
 def real_time_factor(client: httpx.Client, seconds: float) -> float:
@@ -110,11 +75,6 @@ def latencies(client: httpx.Client, seconds: float) -> dict[str, list[float]]:
     return out
 
 
-def percentile(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
@@ -123,7 +83,7 @@ def main() -> int:
     parser.add_argument("--viewers", type=int, default=10)
     args = parser.parse_args()
 
-    proc, base = start_server(args.map)
+    proc, base = start_server(args.map, "--speed", "max")
     results = []
     try:
         with httpx.Client(base_url=base, timeout=30) as client:

@@ -27,24 +27,17 @@ import collections
 import json
 import os
 import queue
-import socket
 import statistics
 import subprocess
-import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
 
 import httpx
+from live_server import percentile, start_server
 from websockets.sync.client import connect
 
-ROOT = Path(__file__).resolve().parent.parent
-SERVE = (
-    "import argparse, sys; from app import serve_cli; p = argparse.ArgumentParser(); "
-    "serve_cli.register(p.add_subparsers()); a = p.parse_args(sys.argv[1:]); "
-    "raise SystemExit(a.func(a))"
-)
 VIEWERS, SILENT_VIEWERS = 20, 5
 WORKERS = 16
 """Client threads sending the schedule: enough that a slow answer delays no later request."""
@@ -72,31 +65,6 @@ ANOMALIES = ({"type": "flip"}, {"type": "doorway"}, {"type": "flip"})
 """Flips (acknowledged by the load) and thresholds placed on the route; no cables, whose
 physics slows the simulation itself and would hide what the load does to it."""
 CAUSES = ("doorway_boundary", "wheels_off_ground")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def start_server(map_name: str, data_dir: str) -> tuple[subprocess.Popen, str]:
-    port, viser_port = free_port(), free_port()
-    cmd = [sys.executable, "-c", SERVE, "serve", "--map", map_name, "--port", str(port),
-           "--viser-port", str(viser_port)]  # fmt: skip
-    env = dict(os.environ, VACUUM_DATA_DIR=data_dir)
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            env=env)  # fmt: skip
-    base = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
-                return proc, base
-        except httpx.HTTPError:
-            time.sleep(0.1)
-    proc.kill()
-    raise RuntimeError("server did not start within 60 s")
 
 
 def rss_mib(pid: int) -> float:
@@ -255,11 +223,6 @@ class Load:
             sample.append(sim_time(probe))
 
 
-def percentile(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0, help="length of the load")
@@ -270,7 +233,8 @@ def main() -> int:
     args = parser.parse_args()
 
     history = tempfile.TemporaryDirectory(prefix="vacuum-load-")
-    proc, base = start_server(args.map, history.name)
+    env = dict(os.environ, VACUUM_DATA_DIR=history.name)
+    proc, base = start_server(args.map, env=env, stderr=subprocess.PIPE)
     try:
         with httpx.Client(base_url=base, timeout=30) as client:
             start_run(client, base, args.map, args.speed)
