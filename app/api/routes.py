@@ -270,7 +270,7 @@ def list_evaluations(service: ServiceDep) -> list[s.EvaluationInfo]:
     "/evaluations/{name}",
     response_model=s.EvaluationDetail,
     tags=["evaluations"],
-    responses=_errors(404, 409),
+    responses=_errors(404, 409, 422),
 )
 def get_evaluation(name: str, service: ServiceDep) -> s.EvaluationDetail:
     """An evaluation's rows (its results.json)."""
@@ -286,7 +286,7 @@ def get_evaluation(name: str, service: ServiceDep) -> s.EvaluationDetail:
             "description": "The file",
             "content": {media.split(";")[0]: {} for media in MEDIA_TYPES.values()},
         },
-        **_errors(404),
+        **_errors(404, 422),
     },
 )
 def evaluation_file(name: str, path: str, service: ServiceDep) -> FileResponse:
