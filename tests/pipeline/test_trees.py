@@ -34,12 +34,21 @@ def test_builders_are_pure_and_registered():
             "next_goal",
             "process_route",
             "go_to",
+            "plan_missed",
+            "work_through_missed_cells",
+            "check_if_finished_missed",
+            "until_finished_missed",
+            "next_goal_missed",
+            "process_route_missed",
+            "go_to_missed",
             "return_to_dock",
         ]
     )
     assert [c.name for c in a.children] == [
         "plan_route",
         "work_through_instructions",
+        "plan_missed",
+        "work_through_missed_cells",
         "return_to_dock",
     ]
     assert set(TREES) >= {VACUUM_COVERAGE, RUN_INSTRUCTIONS}

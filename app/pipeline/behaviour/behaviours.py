@@ -166,6 +166,28 @@ class PlanRoute(_PipelineBehaviour):
         return Status.SUCCESS
 
 
+class PlanMissed(PlanRoute):
+    """plan_missed: once the route is done, plan again over the reachable cells the pipeline's
+    own estimate says were never cleaned (the follower cuts corners, and a recovery can leave a
+    cell behind); SUCCESS with nothing loaded when there are none. A run that docks with cells
+    left dirty is not a success, so one more pass is cheaper than a failed run."""
+
+    def __init__(self, namespace: str, name: str = "plan_missed") -> None:
+        super().__init__(namespace, name)
+
+    def update(self) -> Status:
+        ctx = self.ctx
+        missed = [c for c in ctx.grid.reachable_cells() if c not in ctx.cleaned]
+        if not missed:
+            self.feedback_message = "every reachable cell cleaned"
+            return Status.SUCCESS
+        self.bb.set(keys.PLANNED, False)
+        status = super().update()
+        if status is Status.SUCCESS:
+            self.feedback_message = f"{len(missed)} missed cell(s): {self.feedback_message}"
+        return status
+
+
 class ProcessRoute(_PipelineBehaviour):
     """process_route: turn the instruction(s) at the cursor into a goal for go_to.
 

@@ -17,7 +17,13 @@ from py_trees.composites import Selector, Sequence
 from py_trees.decorators import SuccessIsRunning
 
 from app.maps import Cell
-from app.pipeline.behaviour.behaviours import CheckIfFinished, GoTo, PlanRoute, ProcessRoute
+from app.pipeline.behaviour.behaviours import (
+    CheckIfFinished,
+    GoTo,
+    PlanMissed,
+    PlanRoute,
+    ProcessRoute,
+)
 
 VACUUM_COVERAGE = "vacuum_coverage"
 RUN_INSTRUCTIONS = "run_instructions"
@@ -37,36 +43,45 @@ TreeBuilder = Callable[[TreeSpec], py_trees.behaviour.Behaviour]
 
 
 def create_instruction_loop(
-    namespace: str, name: str = "work_through_instructions"
+    namespace: str, name: str = "work_through_instructions", *, suffix: str = ""
 ) -> py_trees.behaviour.Behaviour:
     """Until check_if_finished succeeds: process_route then go_to, one goal at a time.
 
     The selector re-checks `check_if_finished` every tick (memory off); a goal that succeeds
-    turns into RUNNING so the loop goes on; a goal that fails fails the loop.
+    turns into RUNNING so the loop goes on; a goal that fails fails the loop. `suffix` keeps
+    the node names of a second loop in one tree apart from the first's.
     """
     one_goal = Sequence(
-        "next_goal",
+        "next_goal" + suffix,
         memory=True,
-        children=[ProcessRoute(namespace), GoTo(namespace)],
+        children=[
+            ProcessRoute(namespace, name="process_route" + suffix),
+            GoTo(namespace, name="go_to" + suffix),
+        ],
     )
     return Selector(
         name,
         memory=False,
         children=[
-            CheckIfFinished(namespace),
-            SuccessIsRunning("until_finished", child=one_goal),
+            CheckIfFinished(namespace, name="check_if_finished" + suffix),
+            SuccessIsRunning("until_finished" + suffix, child=one_goal),
         ],
     )
 
 
 def create_coverage_tree(spec: TreeSpec) -> py_trees.behaviour.Behaviour:
-    """vacuum_coverage: plan_route, work through the instructions, return to the dock."""
+    """vacuum_coverage: plan_route, work through the instructions, plan once more over any
+    cell the estimate says was missed and work through that, return to the dock."""
     return Sequence(
         spec.name,
         memory=True,
         children=[
             PlanRoute(spec.namespace),
             create_instruction_loop(spec.namespace),
+            PlanMissed(spec.namespace),
+            create_instruction_loop(
+                spec.namespace, name="work_through_missed_cells", suffix="_missed"
+            ),
             GoTo(target=spec.dock, name="return_to_dock"),
         ],
     )
