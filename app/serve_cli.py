@@ -166,5 +166,9 @@ def run(args: argparse.Namespace) -> int:
         log_level="warning",
         log_config=None,
         timeout_graceful_shutdown=1,
+        # Compression is per connection: each viewer's copy of every snapshot was deflated
+        # again, 13 % of the server's samples with 20 viewers (bench/load.py), for bytes that
+        # mostly cross loopback.
+        ws_per_message_deflate=False,
     )
     return 0

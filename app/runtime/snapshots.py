@@ -38,6 +38,10 @@ class SnapshotBuilder:
         self._tree_root: Any = None
         self._tree_shape: tuple[tuple[Any, TreeNodeState], ...] = ()
         self._first_seen: dict[int, float] = {}
+        # The run replaces its record lists whole when they change: rebuild only then (a run
+        # with hundreds of records rebuilt them every tick, 20 times a second).
+        self._records_of: tuple[Any, Any] = (None, None)
+        self._records: tuple[tuple[InterventionState, ...], tuple[RecoveryState, ...]] = ((), ())
 
     def route_ahead(self, limit: int | None = ROUTE_AHEAD_CELLS) -> tuple[Cell, ...]:
         """The robot's cell, then the targets of the coming instructions, at most `limit` cells
@@ -80,8 +84,8 @@ class SnapshotBuilder:
             cleaned=self._cleaned,
             route_ahead=() if run.finished else self.route_ahead(),
             anomalies=self._anomalies(),
-            interventions=tuple(self._intervention(i) for i in run.interventions),
-            recoveries=tuple(_recovery(r) for r in run.recoveries),
+            interventions=self._interventions(),
+            recoveries=self._recoveries(),
             real_time_factor=run.real_time_factor,
         )
 
@@ -118,6 +122,24 @@ class SnapshotBuilder:
                 )
             )
         return tuple(out)
+
+    def _interventions(self) -> tuple[InterventionState, ...]:
+        self._refresh_records()
+        return self._records[0]
+
+    def _recoveries(self) -> tuple[RecoveryState, ...]:
+        self._refresh_records()
+        return self._records[1]
+
+    def _refresh_records(self) -> None:
+        run = self._run
+        if self._records_of[0] is run.interventions and self._records_of[1] is run.recoveries:
+            return
+        self._records_of = (run.interventions, run.recoveries)
+        self._records = (
+            tuple(self._intervention(i) for i in run.interventions),
+            tuple(_recovery(r) for r in run.recoveries),
+        )
 
     def _intervention(self, item: dict[str, Any]) -> InterventionState:
         key = int(item["id"])
