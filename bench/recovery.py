@@ -107,7 +107,17 @@ def main() -> int:
         for replan in ((True,) if case == "none" else (True, False))
     ]
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        rows = list(pool.map(bench_one, jobs))
+        rows = []
+        # One line per finished run on stderr: a whole table takes tens of minutes.
+        for done, row in enumerate(pool.map(bench_one, jobs), start=1):
+            rows.append(row)
+            print(
+                f"[{done}/{len(jobs)}] {row['map']} {row['case']} {row['detection']} "
+                f"replan={row['replan']}: {'ok' if row['success'] else row['failure_reason']} "
+                f"{row['sim_time_s']:.1f} s sim",
+                file=sys.stderr,
+                flush=True,
+            )
     add_overheads(rows)
     print(
         f"{'map':14s} {'case':9s} {'det':9s} {'replan':6s} {'ok':>3s} {'cov':>6s} {'state':>7s} "
