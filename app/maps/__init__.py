@@ -33,6 +33,7 @@ from app.maps.grid import (
     GridMap,
     MapError,
     cells_along,
+    cells_within,
 )
 from app.maps.loading import (
     bundled_map_names,
@@ -63,6 +64,7 @@ __all__ = [
     "MapError",
     "bundled_map_names",
     "cells_along",
+    "cells_within",
     "classify_pixels",
     "doorway_of",
     "find_doorways",

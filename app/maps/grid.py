@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -214,6 +215,17 @@ def _component(free: np.ndarray, start: Cell) -> np.ndarray:
                 seen[nr, nc] = True
                 queue.append((nr, nc))
     return seen
+
+
+def cells_within(cells: Iterable[Cell], radius: int = 1) -> set[Cell]:
+    """`cells` and every cell within `radius` of one of them (Chebyshev: 1 is the 8-neighbourhood
+    plus the cells themselves)."""
+    return {
+        (r + dr, c + dc)
+        for r, c in cells
+        for dr in range(-radius, radius + 1)
+        for dc in range(-radius, radius + 1)
+    }
 
 
 def cells_along(grid: GridMap, points: np.ndarray, *, spacing: float = 0.02) -> frozenset[Cell]:

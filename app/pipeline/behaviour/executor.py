@@ -32,7 +32,7 @@ from enum import StrEnum
 import py_trees
 from py_trees.common import Status
 
-from app.maps import Cell, GridMap
+from app.maps import Cell, GridMap, cells_within
 from app.pipeline.behaviour import blackboard as keys
 from app.pipeline.behaviour.behaviours import BehaviourContext, GoTo
 from app.pipeline.behaviour.instructions import Instruction, InstructionKind
@@ -345,9 +345,7 @@ class Executor:
             return False
         if cells is not self._caution_of:
             self._caution_of = cells
-            self._caution = {
-                (r + dr, c + dc) for r, c in cells for dr in (-1, 0, 1) for dc in (-1, 0, 1)
-            }
+            self._caution = cells_within(cells)
         return body_ahead_touches(self.grid, self.robot.pose(), self._caution)
 
     def _track_cleaned(self) -> None:

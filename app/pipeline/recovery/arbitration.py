@@ -13,22 +13,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
-from app.maps import Cell
+from app.maps import cells_within
 from app.pipeline.detection.base import Cause, Detection, Observation
 from app.pipeline.recovery.fmea import FmeaRow
 
 QUEUE_LOOKAHEAD_CELLS = 3
 """A queued detection with cells becomes due when they touch the robot's cell or one of its
 next this many planned cells (as the sensed ridge detectors report)."""
-
-
-def _near(cells: Sequence[Cell], radius: int) -> set[Cell]:
-    return {
-        (r + dr, c + dc)
-        for r, c in cells
-        for dr in range(-radius, radius + 1)
-        for dc in range(-radius, radius + 1)
-    }
 
 
 def same_anomaly(a: Detection, b: Detection | None, radius: int = 1) -> bool:
@@ -40,13 +31,14 @@ def same_anomaly(a: Detection, b: Detection | None, radius: int = 1) -> bool:
         return a.anomaly_id == b.anomaly_id
     if not a.cells and not b.cells:
         return True
-    return bool(_near(b.cells, radius) & set(a.cells))
+    return bool(cells_within(b.cells, radius) & set(a.cells))
 
 
 def priority(d: Detection, row: FmeaRow, others: Sequence[Detection]) -> tuple[int, int, int]:
     """Sort key among detections due together (largest first): a cable touching a doorway that
     is also due, then the FMEA severity, then the oldest."""
-    near_door = _near([c for o in others if o.cause is Cause.DOORWAY_BOUNDARY for c in o.cells], 1)
+    door_cells = [c for o in others if o.cause is Cause.DOORWAY_BOUNDARY for c in o.cells]
+    near_door = cells_within(door_cells)
     blocks_door = d.cause is Cause.CABLE and any(c in near_door for c in d.cells)
     return (int(blocks_door), row.severity.level.rank, -d.tick)
 

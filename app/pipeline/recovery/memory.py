@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
-from app.maps import Cell
+from app.maps import Cell, cells_within
 from app.pipeline.detection.base import Cause, Detection
 
 MATCH_RADIUS_CELLS = 1
@@ -52,15 +52,6 @@ class Remembered:
         }
 
 
-def _near(a: Iterable[Cell], b: frozenset[Cell], radius: int) -> bool:
-    return any(
-        (r + dr, c + dc) in b
-        for r, c in a
-        for dr in range(-radius, radius + 1)
-        for dc in range(-radius, radius + 1)
-    )
-
-
 class DetectionMemory:
     """Every anomaly the pipeline detected, keyed by anomaly id or by a sensed-entry key."""
 
@@ -82,8 +73,9 @@ class DetectionMemory:
         cells = frozenset(detection.cells)
         if not cells:
             return None
+        near = cells_within(cells, self.match_radius)
         for entry in self._entries.values():
-            if entry.cause is detection.cause and _near(cells, entry.cells, self.match_radius):
+            if entry.cause is detection.cause and near & entry.cells:
                 return entry
         return None
 

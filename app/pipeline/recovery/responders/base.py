@@ -13,7 +13,7 @@ from collections.abc import Collection, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
-from app.maps import Cell, GridMap
+from app.maps import Cell, GridMap, cells_within
 from app.pipeline.behaviour.instructions import Instruction, InstructionKind, Move
 from app.pipeline.control.footprint import cell_centre_reached
 from app.pipeline.detection.base import Detection
@@ -157,8 +157,7 @@ def move_steps(cells: Sequence[Cell]) -> list[Instruction]:
 def neighbourhood(cells: Iterable[Cell]) -> set[Cell]:
     """The cells 8-adjacent to `cells` (not including them)."""
     cells = set(cells)
-    out = {(r + dr, c + dc) for r, c in cells for dr in (-1, 0, 1) for dc in (-1, 0, 1)}
-    return out - cells
+    return cells_within(cells) - cells
 
 
 # ---------------------------------------------------------------------------------------------
