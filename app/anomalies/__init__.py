@@ -16,6 +16,7 @@ from app.anomalies.base import (
     PlacementError,
     PlacementRequest,
 )
+from app.anomalies.box import BOX
 from app.anomalies.cable import CABLE
 from app.anomalies.doorway import DOORWAY
 from app.anomalies.flip import FLIP
@@ -24,6 +25,7 @@ ANOMALY_KINDS: dict[str, AnomalyKind] = {
     DOORWAY.name: DOORWAY,
     CABLE.name: CABLE,
     FLIP.name: FLIP,
+    BOX.name: BOX,
 }
 
 

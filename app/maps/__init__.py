@@ -34,6 +34,7 @@ from app.maps.grid import (
     MapError,
     cells_along,
     cells_within,
+    without_cells,
 )
 from app.maps.loading import (
     bundled_map_names,
@@ -65,6 +66,7 @@ __all__ = [
     "bundled_map_names",
     "cells_along",
     "cells_within",
+    "without_cells",
     "classify_pixels",
     "doorway_of",
     "find_doorways",

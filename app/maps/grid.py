@@ -228,6 +228,18 @@ def cells_within(cells: Iterable[Cell], radius: int = 1) -> set[Cell]:
     }
 
 
+def without_cells(grid: GridMap, cells: Iterable[Cell]) -> GridMap:
+    """`grid` with `cells` made obstacles (the dock stays free); reachability is recomputed
+    from the dock, so cells cut off by them are unreachable in the result."""
+    closed = [c for c in cells if grid.in_bounds(c) and tuple(c) != tuple(grid.dock)]
+    if not closed:
+        return grid
+    free = grid.free.copy()
+    for cell in closed:
+        free[cell] = False
+    return replace(grid, free=free)
+
+
 def cells_along(grid: GridMap, points: np.ndarray, *, spacing: float = 0.02) -> frozenset[Cell]:
     """In-bounds cells a polyline of world points (N, 2 or 3) passes through, sampled every
     `spacing` metres (for a cable's current cells from its vertices)."""

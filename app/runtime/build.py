@@ -76,7 +76,11 @@ def build_pipeline(
         ctl = holder.get("ctl")
         return ctl.keep_clear_cells() if ctl is not None else frozenset()
 
-    plan_route, path_to = planners_avoiding(grid, keep_clear, scenario.planner)
+    def blocked() -> frozenset[Cell]:
+        ctl = holder.get("ctl")
+        return ctl.blocked_cells() if ctl is not None else frozenset()
+
+    plan_route, path_to = planners_avoiding(grid, keep_clear, scenario.planner, blocked=blocked)
     executor = Executor(
         robot,
         grid,
@@ -89,6 +93,7 @@ def build_pipeline(
     )
     executor.skip_cleaned_on_resume = True
     executor.keep_clear = keep_clear
+    executor.context.blocked = blocked
     responders = default_responders()
     responders[MOVE_CABLE] = CableResponder(SWEEP_PUSH)
     holder["ctl"] = RecoveryController(

@@ -30,6 +30,8 @@ class FailureReason(StrEnum):
     """No progress within a cell of a door threshold."""
     STUCK_ON_CABLE = "stuck_on_cable"
     """No progress within a cell of a cable."""
+    STUCK_ON_OBJECT = "stuck_on_object"
+    """No progress within a cell of an object the map does not show (a box)."""
     STUCK = "stuck"
     """No progress anywhere else."""
     CELLS_MISSED = "cells_missed"

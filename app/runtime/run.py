@@ -35,7 +35,7 @@ import numpy as np
 
 from app.anomalies import ANOMALY_KINDS, AnomalyEntry, KindContext, Placement
 from app.config import Settings
-from app.maps import Cell, GridMap, find_doorways, load_map
+from app.maps import Cell, GridMap, find_doorways, load_map, without_cells
 from app.pipeline.behaviour.executor import CONTROL_HZ, ExecutorMode
 from app.pipeline.behaviour.recovery_trees import MOVE_CABLE
 from app.pipeline.control.follower import FollowerConfig
@@ -359,6 +359,7 @@ class Run:
             tick=self.ticks,
             planned_cells=self.executor.planned_cells(),
             sensing=self.sensing,
+            goal_active=self.executor.coverage_goal_active,
         )
         before = ctl.current_response
         ctl.tick(obs, bank.run(obs))
@@ -558,10 +559,25 @@ class Run:
         self._finished_event.set()
 
     def missed_cells(self) -> list[Cell]:
-        """Reachable cells the robot's centre never cleaned (ground truth), sorted."""
-        return sorted(set(self.grid.reachable_cells()) - self.cleaned)
+        """Reachable cells the robot's centre never cleaned (ground truth), sorted, less the
+        ones the pipeline reported not cleanable (`not_cleanable_cells`)."""
+        return sorted(set(self.grid.reachable_cells()) - self.cleaned - self.not_cleanable_cells())
+
+    def blocked_cells(self) -> list[Cell]:
+        """Cells the pipeline sensed as blocked (its recoveries marked them in its map)."""
+        return sorted(self.recovery.blocked_cells()) if self.recovery is not None else []
+
+    def not_cleanable_cells(self) -> set[Cell]:
+        """The blocked cells and the reachable cells they cut off from the dock: the floor the
+        pipeline reports it could not clean, and why (it sensed something there)."""
+        blocked = self.blocked_cells()
+        if not blocked:
+            return set()
+        left = without_cells(self.grid, blocked).reachable
+        return set(self.grid.reachable_cells()) - {(int(r), int(c)) for r, c in np.argwhere(left)}
 
     def result(self) -> RunResult:
+        not_cleanable = self.not_cleanable_cells()
         missed = self.missed_cells() if self.state is RunState.DOCKED else []
         return RunResult(
             success=self.state is RunState.DOCKED and not missed,
@@ -573,6 +589,13 @@ class Run:
             coverage=self.coverage,
             cleaned_cells=len(self.cleaned),
             reachable_cells=self.grid.reachable_count,
+            blocked_cells=self.blocked_cells(),
+            not_cleanable_cells=sorted(not_cleanable),
+            cleanable_coverage=(
+                len(self.cleaned - not_cleanable) / (self.grid.reachable_count - len(not_cleanable))
+                if self.grid.reachable_count > len(not_cleanable)
+                else 1.0
+            ),
             recoveries=list(self.recoveries),
             interventions=list(self.interventions),
             detections=list(self.detections),

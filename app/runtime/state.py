@@ -149,7 +149,14 @@ class RunResult:
     detections: list[dict[str, Any]] = field(default_factory=list)
     detail: str = ""
     missed_cells: list[tuple[int, int]] = field(default_factory=list)
-    """Docked with these reachable cells never cleaned: not a success (`cells_missed`)."""
+    """Docked with these cleanable cells never cleaned: not a success (`cells_missed`)."""
+    blocked_cells: list[tuple[int, int]] = field(default_factory=list)
+    """Cells the pipeline sensed as blocked (something there the robot could not pass)."""
+    not_cleanable_cells: list[tuple[int, int]] = field(default_factory=list)
+    """The blocked cells and the reachable cells they cut off: reported, not missed."""
+    cleanable_coverage: float = 1.0
+    """Cleaned share of the reachable cells that stayed cleanable (`coverage` is over every
+    reachable cell of the map; the two differ only when cells were reported blocked)."""
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -165,4 +172,7 @@ class RunResult:
             "interventions": list(self.interventions),
             "detections": list(self.detections),
             "missed_cells": [list(c) for c in self.missed_cells],
+            "blocked_cells": [list(c) for c in self.blocked_cells],
+            "not_cleanable_cells": [list(c) for c in self.not_cleanable_cells],
+            "cleanable_coverage": round(self.cleanable_coverage, 6),
         }

@@ -45,6 +45,7 @@ DOCK_GEOM = "dock_pad"
 # Anomaly bodies are named from their id so each one can be found and deleted again.
 ANOMALY_PREFIX = "anomaly{id}_"
 THRESHOLD_BODY = "anomaly{id}_threshold"
+BOX_BODY = "anomaly{id}_box"
 FLIP_NAME = "flip"
 
 # Geom groups: the range sensors see only the world groups, never the robot's own geoms.

@@ -29,11 +29,12 @@ once it has been clear of every cable for `JAM_REARM_S`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
 
+from app.anomalies.box import Box, box_corners, validate_box
 from app.anomalies.cable import Cable, cable_polyline, validate_cable
 from app.anomalies.doorway import DoorThreshold, threshold_strip, validate_threshold
 from app.anomalies.flip import Flip, validate_flip
@@ -147,6 +148,7 @@ class _Record:
     frame_name: str | None = None
     flip_end_step: int | None = None
     flip_torque: np.ndarray | None = None
+    box_body: str | None = None
 
 
 class Simulator:
@@ -496,6 +498,7 @@ class Simulator:
             DoorThreshold: self._add_threshold,
             Cable: self._add_cable,
             Flip: self._add_flip,
+            Box: self._add_box,
         }
         build = builders.get(type(spec))
         if build is None:
@@ -541,13 +544,9 @@ class Simulator:
                 flex = self._ids.flexes[record.flex_name]
                 adr, num = int(self.model.flex_vertadr[flex]), int(self.model.flex_vertnum[flex])
                 vertices = self.data.flexvert_xpos[adr : adr + num].copy()
-                active = ActiveAnomaly(
-                    id=active.id,
-                    spec=active.spec,
-                    added_at=active.added_at,
-                    strip=active.strip,
-                    vertices=vertices,
-                )
+                active = replace(active, vertices=vertices)
+            elif record.box_body is not None:
+                active = replace(active, vertices=self._box_outline(record))
             out.append(active)
         return out
 
@@ -742,6 +741,37 @@ class Simulator:
             flex_name=f"{prefix}cable",
             frame_name=frame_name,
         )
+
+    def _add_box(self, anomaly_id: int, spec: Box) -> _Record:
+        validate_box(self.grid, spec)
+        x, y = self.grid.cell_to_world(spec.cell)
+        half = spec.size_m / 2
+        self._robot_clearance(box_corners(x, y, 0.0, half)[[0, 1, 2, 3, 0]], 0.0, "box")
+        body_name = names.BOX_BODY.format(id=anomaly_id)
+        body = self._spec.worldbody.add_body(name=body_name, pos=[x, y, spec.height_m / 2])
+        body.add_freejoint(name=f"{body_name}_free")
+        body.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[half, half, spec.height_m / 2],
+            mass=spec.mass_kg,
+            friction=[spec.friction, 0.005, 0.0001],
+            contype=names.COLLIDE_SOLID,
+            conaffinity=names.COLLIDE_SOLID,
+            group=names.GROUP_ANOMALY,
+            rgba=[0.57, 0.25, 0.05, 1.0],
+        )
+        self._recompile()
+        active = ActiveAnomaly(id=anomaly_id, spec=spec, added_at=self.sim_time)
+        return _Record(active=active, body_names=(body_name,), box_body=body_name)
+
+    def _box_outline(self, record: _Record) -> np.ndarray:
+        """The box's four top corners now (it may have been nudged or turned)."""
+        spec = record.active.spec
+        assert isinstance(spec, Box) and record.box_body is not None
+        body = self.data.body(record.box_body)
+        yaw = math.atan2(float(body.xmat[3]), float(body.xmat[0]))
+        corners = box_corners(float(body.xpos[0]), float(body.xpos[1]), yaw, spec.size_m / 2)
+        return np.column_stack([corners, np.full(4, float(body.xpos[2]) + spec.height_m / 2)])
 
     def _add_flip(self, anomaly_id: int, spec: Flip) -> _Record:
         validate_flip(spec)

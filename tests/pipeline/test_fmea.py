@@ -28,7 +28,7 @@ def _bundled() -> dict:
     return json.loads(FMEA_JSON.read_text())
 
 
-def test_bundled_table_has_the_seven_causes_of_the_original_and_high_centred():
+def test_bundled_table_has_the_seven_causes_of_the_original_high_centred_and_no_progress():
     table = load_fmea(FMEA_JSON, known_trees=TREES)
     assert [row.cause for row in table] == [
         Cause.DOORWAY_BOUNDARY,
@@ -39,6 +39,7 @@ def test_bundled_table_has_the_seven_causes_of_the_original_and_high_centred():
         Cause.WHEEL_SLIPPAGE,
         Cause.SEMI_STATIC_OBJECT,
         Cause.HIGH_CENTRED,
+        Cause.NO_PROGRESS,
     ]
     doorway = table.lookup("doorway_boundary")
     assert doorway is not None and doorway.solution.tree == "perpendicular_alignment_to_doorway"
@@ -93,7 +94,7 @@ def test_tree_names_are_checked_against_what_the_caller_knows():
         (lambda d: d["rows"][0]["solution"].update(kind="pray"), r"row 0.*solution.kind"),
         (lambda d: d["rows"][1]["solution"].pop("tree"), r"row 1.*solution.tree"),
         (lambda d: d["rows"][0].update(abnormal_skill=""), r"row 0.*abnormal_skill"),
-        (lambda d: d["rows"].append(copy.deepcopy(d["rows"][0])), r"row 8.*already.*row 0"),
+        (lambda d: d["rows"].append(copy.deepcopy(d["rows"][0])), r"row 9.*already.*row 0"),
         (lambda d: d.update(rows={}), r"'rows' must be a list"),
         (lambda d: d.update(version=2), r"'version'"),
         (lambda d: d["rows"].__setitem__(2, "oops"), r"row 2: must be an object"),

@@ -211,11 +211,13 @@ def test_most_severe_detection_first_and_others_queued():
 
 def test_a_cause_without_a_responder_raises_an_intervention_saying_so():
     ctl, ex, _ = make()
-    cliff = Detection(Cause.SHEAR_CLIFF, (), {}, 0.0, tick=3, source=DetectionSource.INJECTED)
-    ctl.tick(observe(3), [cliff])
+    rug = Detection(
+        Cause.SMALL_SURFACE_CHANGE, (), {}, 0.0, tick=3, source=DetectionSource.INJECTED
+    )
+    ctl.tick(observe(3), [rug])
     assert ctl.state is ResponderState.AWAITING_INTERVENTION
     message = ctl.pending_intervention.message
-    assert "No responder for solution 'retreat_and_navigate_around'" in message
+    assert "No responder for solution 'perpendicular_alignment_and_speed'" in message
     assert ctl.responses[0].outcome is ResponseOutcome.NO_RESPONDER
 
 

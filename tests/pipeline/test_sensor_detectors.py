@@ -22,6 +22,7 @@ from app.pipeline.detection.base import Cause, Detection, DetectionSource, Obser
 from app.pipeline.detection.cable import BrushLoadDetector, CableDetector
 from app.pipeline.detection.floor import FloorProfile, WallProximity, floor_points
 from app.pipeline.detection.oracle import OracleDetector
+from app.pipeline.detection.progress import ProgressChecker
 from app.pipeline.detection.ridges import (
     RAISED_MAX_M,
     RAISED_MIN_M,
@@ -464,7 +465,7 @@ def test_sensor_detectors_refuse_observations_read_without_sensing():
     robot = robot_facing(OPEN_SPOT, 0.0, 0.0)
     obs = Observation.read(robot, GRID, tick=0)
     for detector in sensor_bank().detectors.values():
-        if isinstance(detector, WheelsOffGroundDetector | HighCentredDetector):
+        if isinstance(detector, WheelsOffGroundDetector | HighCentredDetector | ProgressChecker):
             # The IMU and contacts, and the wheel drop and odometry every observation reads.
             assert detector.detect(obs) is None
             continue
@@ -482,6 +483,7 @@ def test_the_registry_in_each_mode_has_exactly_the_detectors_named():
         Cause.HIGH_CENTRED: HighCentredDetector,
         Cause.DOORWAY_BOUNDARY: OracleDetector,
         Cause.CABLE: OracleDetector,
+        Cause.NO_PROGRESS: ProgressChecker,
     }
     # No argument is oracle mode. A lift counts only while tilted there too: an upright robot
     # with its wheels hanging is the high-centred detector's, never a flip.
@@ -500,6 +502,7 @@ def test_the_registry_in_each_mode_has_exactly_the_detectors_named():
         "cable": CableDetector,
         "brush_load": BrushLoadDetector,
         "high_centred": HighCentredDetector,
+        "progress": ProgressChecker,
     }
     assert all(sensors.oracle(cause) is None for cause in Cause)
     threshold, cable = sensors.detectors["threshold"], sensors.detectors["cable"]

@@ -135,6 +135,9 @@ def test_run_cli_json_and_bad_scenario(map_path, tmp_path, capsys):
         "interventions",
         "detections",
         "missed_cells",
+        "blocked_cells",
+        "not_cleanable_cells",
+        "cleanable_coverage",
     }
     assert out["failure_reason"] == "wheels_off_ground"
     bad = tmp_path / "bad.json"

@@ -13,7 +13,7 @@ recommends for hardware handles, and talk to each other only through the blackbo
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,7 +22,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from app.geometry import ROBOT_RADIUS_M, wrap_angle
-from app.maps import Cell, GridMap
+from app.maps import Cell, GridMap, without_cells
 from app.pipeline.behaviour import blackboard as keys
 from app.pipeline.behaviour.instructions import Instruction, InstructionKind
 from app.pipeline.control.follower import GoalStatus, MotionController
@@ -50,6 +50,13 @@ class BehaviourContext:
     cleaned: set[Cell] = field(default_factory=set)
     on_plan: Callable[[Cell, list[Instruction]], None] | None = None
     """Called after plan_route made a plan (the executor publishes an event)."""
+    blocked: Callable[[], Collection[Cell]] = frozenset
+    """Cells a recovery marked blocked in the robot's map (never targets, never entered)."""
+
+    def cleanable_cells(self) -> list[Cell]:
+        """The reachable cells of the robot's map: the map's, less the blocked cells and
+        whatever they cut off from the dock."""
+        return without_cells(self.grid, self.blocked()).reachable_cells()
 
     def current_cell(self) -> Cell:
         pose = self.robot.pose()
@@ -177,7 +184,7 @@ class PlanMissed(PlanRoute):
 
     def update(self) -> Status:
         ctx = self.ctx
-        missed = [c for c in ctx.grid.reachable_cells() if c not in ctx.cleaned]
+        missed = [c for c in ctx.cleanable_cells() if c not in ctx.cleaned]
         if not missed:
             self.feedback_message = "every reachable cell cleaned"
             return Status.SUCCESS

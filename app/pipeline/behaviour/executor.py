@@ -177,7 +177,9 @@ class Executor:
         fresh = self._planner(start, cleaned)
         old, self._resume_route_after = self._resume_route_after, None
         self.last_plan_source = "planner"
-        if not old:
+        if not old or self.context.blocked():
+            # The repair keeps the old route's targets, some of which a blocked cell may now
+            # hide or cut off: with blocked cells only a fresh plan on the robot's map will do.
             return fresh
         route, self.last_plan_source = choose_replan(
             start, fresh, old, self.grid, cleaned, self.context.path_to,
@@ -237,6 +239,11 @@ class Executor:
     def goal_active(self) -> bool:
         """Whether the robot is meant to be moving (a motion goal is being executed)."""
         return self.motion.active
+
+    @property
+    def coverage_goal_active(self) -> bool:
+        """A coverage goal is being driven (not a recovery's motion, not paused or waiting)."""
+        return self.mode is ExecutorMode.COVERAGE and self.motion.active
 
     @property
     def returning(self) -> bool:
@@ -448,6 +455,9 @@ class Executor:
         if self._error_root is not None and self._error_root.status is Status.RUNNING:
             self._error_root.stop(Status.INVALID)
         self.motion.cancel()
+        blocked = self.context.blocked()
+        if not replan and any(ins.cell in blocked for ins in self.remaining_instructions):
+            replan = True  # the rest of the old route runs into a cell marked blocked
         if replan:
             self._resume_route_after = self.remaining_instructions
             self._coverage_bb.set(keys.PLANNED, False)

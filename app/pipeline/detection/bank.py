@@ -18,6 +18,7 @@ from app.maps import Cell, GridMap
 from app.pipeline.detection.base import Cause, Detection, DetectionSource, Detector, Observation
 from app.pipeline.detection.cable import BrushLoadDetector, CableDetector
 from app.pipeline.detection.oracle import InjectedAnomaly, OracleDetector
+from app.pipeline.detection.progress import ProgressChecker
 from app.pipeline.detection.ridges import RidgeSensor
 from app.pipeline.detection.stranding import HighCentredDetector
 from app.pipeline.detection.threshold import ThresholdDetector
@@ -123,6 +124,8 @@ DETECTOR_REGISTRY: dict[str, dict[str, DetectorFactory]] = {
         Cause.HIGH_CENTRED: lambda ctx: HighCentredDetector(),
         Cause.DOORWAY_BOUNDARY: lambda ctx: OracleDetector(Cause.DOORWAY_BOUNDARY, ctx.anomalies),
         Cause.CABLE: lambda ctx: OracleDetector(Cause.CABLE, ctx.anomalies),
+        # No oracle knows an error nobody listed: the progress checker watches in both modes.
+        Cause.NO_PROGRESS: lambda ctx: ProgressChecker(ctx.grid),
     },
     "detectors": {
         "wheels_off_ground": lambda ctx: WheelsOffGroundDetector(),
@@ -130,6 +133,7 @@ DETECTOR_REGISTRY: dict[str, dict[str, DetectorFactory]] = {
         "cable": lambda ctx: CableDetector(ctx.ridges()),
         "brush_load": lambda ctx: BrushLoadDetector(ctx.map()),
         "high_centred": lambda ctx: HighCentredDetector(),
+        "progress": lambda ctx: ProgressChecker(ctx.map()),
     },
 }
 """The registry: detection mode -> detector name -> how to build it. Causes without a detector

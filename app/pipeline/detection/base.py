@@ -15,7 +15,15 @@ from enum import StrEnum
 from typing import Any, Protocol
 
 from app.maps import Cell, GridMap
-from app.pipeline.robot_io import Contacts, FloorScan, ImuReading, MotorLoads, Pose2D, RobotIO
+from app.pipeline.robot_io import (
+    Contacts,
+    FloorScan,
+    ImuReading,
+    LidarScan,
+    MotorLoads,
+    Pose2D,
+    RobotIO,
+)
 
 
 class Cause(StrEnum):
@@ -39,6 +47,9 @@ class Cause(StrEnum):
     """The wheels turn but the robot does not make progress (skill check_progress)."""
     SEMI_STATIC_OBJECT = "semi_static_object"
     """An object that blocks the route and that only a person can move (a bag, a chair)."""
+    NO_PROGRESS = "no_progress"
+    """The robot makes no progress with a goal active and no other detector knows why (the
+    progress checker: an error nobody listed, such as an object the map does not show)."""
 
 
 class DetectionSource(StrEnum):
@@ -109,6 +120,12 @@ class Observation:
     motor_loads: MotorLoads | None = None
     odometry: tuple[float, float] | None = None
     """Accumulated wheel travel (left, right), metres, from the encoders."""
+    lidar: LidarScan | None = None
+    """The planar lidar's latest scan (with `sensing`): the ridge sensor takes what it sees off
+    the map's walls for objects, whose faces the floor array would read as ridges."""
+    goal_active: bool | None = None
+    """The executor is driving a coverage goal (the progress checker's clock runs only then);
+    None in observations built by hand."""
 
     @classmethod
     def read(
@@ -119,6 +136,7 @@ class Observation:
         tick: int,
         planned_cells: Sequence[Cell] = (),
         sensing: bool = False,
+        goal_active: bool | None = None,
     ) -> Observation:
         """Read one observation from a robot (the runtime calls this once per control tick).
 
@@ -141,6 +159,8 @@ class Observation:
             wheel_drop=robot.wheel_drop(),
             motor_loads=robot.motor_loads() if sensing else None,
             odometry=robot.odometry(),
+            lidar=robot.lidar() if sensing else None,
+            goal_active=goal_active,
         )
 
 

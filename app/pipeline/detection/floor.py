@@ -18,12 +18,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.maps import GridMap
-from app.pipeline.robot_io import BODY_ORIGIN_HEIGHT_M, FloorScan, Pose2D
+from app.pipeline.robot_io import BODY_ORIGIN_HEIGHT_M, FloorScan, LidarScan, Pose2D
 
 WALL_CLEARANCE_M = 0.05
 """A point this close to a map wall pixel is not trusted: the rule measured on the landed sim
 (DESIGN.md section 4), where without it walls gave false ridge alarms all through coverage,
 because for several samples a ray hitting a wall face reads exactly like a ridge."""
+
+OBSTACLE_CLEARANCE_M = 0.06
+"""A point this close (horizontally) to a lidar return off the map's walls is not trusted: a
+ray of the floor array climbing the face of an object the map does not show (a box) reads as a
+ridge on the far row for half a second before it reads tall, and the lidar, at body height,
+sees the face while a 2 cm ridge stays below it."""
+
+LIDAR_WALL_CLEARANCE_M = 0.08
+"""A lidar return this close to a map wall is the wall (the lidar's noise, the pose error and
+the scan's age on a moving robot put wall returns a few centimetres off the map's walls)."""
 
 NEIGHBOUR_SPACING_FACTOR = 1.5
 """Two consecutive rays are floor neighbours when their flat-floor landing points lie at most
@@ -126,6 +136,19 @@ class WallProximity:
         return (wall & close).any(axis=1)
 
 
+def unmapped_returns(scan: LidarScan, pose: Pose2D, walls: WallProximity) -> np.ndarray:
+    """(M, 2) world points of the lidar's returns that are not the map's walls: objects the
+    robot's map does not show. The scan is planar at body height, so the pose's heading and
+    position place it (the robot's roll and pitch tip it by a centimetre at most)."""
+    hit = scan.ranges < scan.max_range
+    if not hit.any():
+        return np.zeros((0, 2))
+    angles = scan.angles[hit] + pose.yaw
+    ranges = scan.ranges[hit]
+    points = np.column_stack([pose.x + ranges * np.cos(angles), pose.y + ranges * np.sin(angles)])
+    return points[~walls.near(points)]
+
+
 @dataclass(frozen=True)
 class FloorProfile:
     """One sweep of the floor array in the world: points, which to trust, who neighbours whom."""
@@ -147,12 +170,19 @@ class FloorProfile:
         walls: WallProximity,
         *,
         body_height_m: float = BODY_ORIGIN_HEIGHT_M,
+        obstacles: np.ndarray | None = None,
     ) -> FloorProfile:
+        """`obstacles` are world points of objects the map does not show (`unmapped_returns`);
+        floor points within `OBSTACLE_CLEARANCE_M` of one are not trusted."""
         points = floor_points(scan, pose, quat, body_height_m=body_height_m)
         hit = np.isfinite(points[:, 0])
         usable = hit.copy()
         if hit.any():
             usable[hit] = ~walls.near(points[hit, :2])
+        if obstacles is not None and len(obstacles) and usable.any():
+            xy = points[usable, :2]
+            gap = np.linalg.norm(xy[:, None, :] - obstacles[None, :, :], axis=2).min(axis=1)
+            usable[np.flatnonzero(usable)[gap <= OBSTACLE_CLEARANCE_M]] = False
         return cls(
             sim_time=scan.sim_time,
             points=points,

@@ -21,7 +21,12 @@ import numpy as np
 from app.geometry import ROBOT_RADIUS_M
 from app.maps import Cell, Doorway, GridMap, find_doorways
 from app.pipeline.detection.base import Cause, Detection, Observation
-from app.pipeline.detection.floor import FloorProfile, WallProximity
+from app.pipeline.detection.floor import (
+    LIDAR_WALL_CLEARANCE_M,
+    FloorProfile,
+    WallProximity,
+    unmapped_returns,
+)
 from app.pipeline.robot_io import BODY_ORIGIN_HEIGHT_M, Pose2D
 
 RAISED_MIN_M = 0.008
@@ -288,6 +293,7 @@ class RidgeSensor:
         openings = (DoorOpening.of(grid, door) for door in find_doorways(grid))
         self.openings = [o for o in openings if o is not None]
         self.walls = WallProximity(grid)
+        self.lidar_walls = WallProximity(grid, LIDAR_WALL_CLEARANCE_M)
         self.body_height_m = body_height_m
         self.tracks: list[RidgeTrack] = []
         self._next_id = 1
@@ -312,8 +318,18 @@ class RidgeSensor:
             return self.tracks
         previous = self._last_sweep
         now = self._last_sweep = scan.sim_time
+        obstacles = (
+            unmapped_returns(obs.lidar, obs.pose, self.lidar_walls)
+            if obs.lidar is not None
+            else None
+        )
         profile = FloorProfile.read(
-            scan, obs.pose, obs.imu.quat, self.walls, body_height_m=self.body_height_m
+            scan,
+            obs.pose,
+            obs.imu.quat,
+            self.walls,
+            body_height_m=self.body_height_m,
+            obstacles=obstacles,
         )
         self.tracks = [t for t in self.tracks if now - t.last_seen <= TRACK_FORGET_S]
         joined: dict[int, list[np.ndarray]] = {}

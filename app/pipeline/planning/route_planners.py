@@ -12,7 +12,7 @@ from collections.abc import Callable, Collection
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
-from app.maps import Cell, GridMap
+from app.maps import Cell, GridMap, without_cells
 from app.pipeline.planning.coverage import DEFAULT_PLANNER, plan_coverage, shortest_path
 
 if TYPE_CHECKING:
@@ -46,7 +46,11 @@ def path_finder(grid: GridMap) -> Callable[[Cell, Cell], list[Cell]]:
 
 
 def planners_avoiding(
-    grid: GridMap, keep_clear: Callable[[], Collection[Cell]], planner: str | None = None
+    grid: GridMap,
+    keep_clear: Callable[[], Collection[Cell]],
+    planner: str | None = None,
+    *,
+    blocked: Callable[[], Collection[Cell]] = frozenset,
 ) -> tuple[
     Callable[[Cell, frozenset[Cell]], list[Instruction]], Callable[[Cell, Cell], list[Cell]]
 ]:
@@ -60,19 +64,27 @@ def planners_avoiding(
     the robot beside the cable, often in one of the cells the cable now touches, and blocking
     the start made every plan fall back to the whole map, whose route then ran straight over
     the cable. Falls back to the whole map only when the robot or the goal would be cut off.
+
+    `blocked()` cells (where a recovery found something the robot cannot pass) are different:
+    they are walls of the robot's map from then on, never targets and never crossed, even when
+    that leaves cells behind them out of reach (the run reports those as not cleanable).
     """
     name = planner or DEFAULT_PLANNER
 
+    def robots_map() -> GridMap:
+        return without_cells(grid, blocked())
+
     def narrowed(*keep_free: Cell) -> GridMap:
+        base = robots_map()
         cells = [
-            c for c in keep_clear() if grid.in_bounds(c) and c != grid.dock and c not in keep_free
+            c for c in keep_clear() if base.in_bounds(c) and c != base.dock and c not in keep_free
         ]
         if not cells:
-            return grid
-        free = grid.free.copy()
+            return base
+        free = base.free.copy()
         for cell in cells:
             free[cell] = False
-        return replace(grid, free=free)
+        return replace(base, free=free)
 
     def plan_route(start: Cell, cleaned: frozenset[Cell]) -> list[Instruction]:
         from app.pipeline.behaviour.instructions import moves_to_instructions
@@ -80,7 +92,7 @@ def planners_avoiding(
         # Cells under the cable that still need cleaning stay targets: the executor drives
         # onto them below the brush's jam speed (CAUTION_SPEED), so coverage can still be full.
         dirty = [c for c in keep_clear() if c not in cleaned]
-        for candidate in (narrowed(start, *dirty), grid):
+        for candidate in (narrowed(start, *dirty), robots_map()):
             try:
                 plan = plan_coverage(candidate, start, cleaned=cleaned, planner=name)
             except ValueError:
@@ -92,6 +104,6 @@ def planners_avoiding(
         try:
             return shortest_path(narrowed(a, b), a, b)
         except ValueError:
-            return shortest_path(grid, a, b)
+            return shortest_path(robots_map(), a, b)
 
     return plan_route, path_to

@@ -377,6 +377,7 @@ class RecoveryController:
             planned_cells=obs.planned_cells,
             hazard_cells=self._hazards(detection),
             replan=self.replan,
+            seen=entry.detections if (entry := self.memory.match(detection)) else 1,
         )
         try:
             plan = responder.plan(ctx)
@@ -395,6 +396,10 @@ class RecoveryController:
             record.details["attempt"] = attempt
         record.keep_clear = plan.keep_clear
         record.failure_message = plan.failure_message
+        record.replan = plan.replan
+        if plan.blocks:
+            self._block(detection, plan.blocks)
+            record.details["blocked_cells"] = [list(c) for c in plan.blocks]
         if plan.intervention is not None:
             self._hold_still()
             self._raise(plan.intervention, record)
@@ -417,6 +422,15 @@ class RecoveryController:
             instructions=len(plan.instructions),
             latency_ticks=record.latency_ticks,
         )
+
+    def blocked_cells(self) -> frozenset[Cell]:
+        """Cells recoveries marked blocked in the robot's map (routes never enter them; the
+        run reports them as not cleanable)."""
+        return self.memory.blocked()
+
+    def _block(self, detection: Detection, cells: Sequence[Cell]) -> None:
+        entry = self.memory.match(detection) or self.memory.remember(detection)
+        self.memory.block(entry, cells)
 
     def _hazards(self, detection: Detection) -> frozenset[Cell]:
         """Cells of every other anomaly the pipeline remembers, for the responder's routes."""
@@ -454,7 +468,9 @@ class RecoveryController:
         if status is Status.SUCCESS:
             self._finish(ResponseOutcome.SUCCEEDED)
             self.state = ResponderState.IDLE
-            self.executor.end_error_state(replan=self.replan)
+            self.executor.end_error_state(
+                replan=self.replan if record.replan is None else record.replan
+            )
             return
         self._fail(
             ResponseOutcome.FAILED,
@@ -522,10 +538,12 @@ class RecoveryController:
         if pending.acknowledged and self._upright(obs):
             pending.resumed_at = obs.sim_time
             self._pending = None
-            if self._current is not None:
+            record = self._current
+            if record is not None:
                 self._finish(ResponseOutcome.SUCCEEDED)
+            replan = self.replan if record is None or record.replan is None else record.replan
             self.state = ResponderState.IDLE
-            self.executor.end_error_state(replan=self.replan)
+            self.executor.end_error_state(replan=replan)
 
     def _upright(self, obs: Observation) -> bool:
         return tilt_from_quat(obs.imu.quat) <= self.tilt_limit and any(obs.contacts.wheels_on_floor)

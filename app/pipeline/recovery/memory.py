@@ -37,6 +37,9 @@ class Remembered:
     detections: int = 1
     moved: bool = False
     """A recovery moved it out of the way: routes keep off its cells from then on."""
+    blocked: frozenset[Cell] = frozenset()
+    """Cells a recovery marked blocked in the robot's map (something there stops the robot):
+    no later route enters them, and the run reports them as not cleanable."""
     history: list[tuple[float, tuple[Cell, ...]]] = field(default_factory=list)
     """(sim time, cells) of every detection and recovery outcome that placed it."""
 
@@ -49,6 +52,7 @@ class Remembered:
             "last_seen": self.last_seen,
             "detections": self.detections,
             "moved": self.moved,
+            "blocked": [list(c) for c in sorted(self.blocked)],
         }
 
 
@@ -103,6 +107,17 @@ class DetectionMemory:
         entry.cells = frozenset(cells)
         entry.moved = True
         entry.history.append((sim_time, tuple(sorted(entry.cells))))
+
+    def block(self, entry: Remembered, cells: Iterable[Cell]) -> None:
+        """A recovery marked `cells` blocked in the robot's map, for this anomaly."""
+        entry.blocked = entry.blocked | frozenset(cells)
+
+    def blocked(self) -> frozenset[Cell]:
+        """Every cell a recovery marked blocked."""
+        out: set[Cell] = set()
+        for entry in self._entries.values():
+            out |= entry.blocked
+        return frozenset(out)
 
     def forget(self, entry: Remembered) -> None:
         """The anomaly is gone (a person carried it away)."""

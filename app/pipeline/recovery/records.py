@@ -52,6 +52,8 @@ class ResponseRecord:
     details: dict[str, Any] = field(default_factory=dict)
     keep_clear: bool = False
     failure_message: str | None = None
+    replan: bool | None = None
+    """The plan's own replan choice (None: the run's)."""
     outcome: ResponseOutcome = ResponseOutcome.RUNNING
     finished_at: float | None = None
     intervention_id: int | None = None

@@ -2,8 +2,8 @@
 
 `RESPONDERS` maps a solution's name (`Solution.name`: the tree name of a BT solution, "manual"
 for every MANUAL one) to the responder that plans it. A BT solution whose tree has no entry here
-(retreat_and_navigate_around, perpendicular_alignment_and_speed) has no responder yet: the
-controller raises a manual intervention saying so.
+(perpendicular_alignment_and_speed) has no responder yet: the controller raises a manual
+intervention saying so.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from app.pipeline.recovery.responders.base import (
 from app.pipeline.recovery.responders.cable import CableResponder
 from app.pipeline.recovery.responders.doorway import DoorwayResponder
 from app.pipeline.recovery.responders.manual import ManualResponder
+from app.pipeline.recovery.responders.retreat import RetreatResponder
 from app.pipeline.recovery.responders.stranding import HighCentredResponder
 
 
@@ -27,6 +28,7 @@ def default_responders() -> dict[str, Responder]:
         CableResponder.name: CableResponder(),
         HighCentredResponder.name: HighCentredResponder(),
         ManualResponder.name: ManualResponder(),
+        RetreatResponder.name: RetreatResponder(),
     }
 
 
@@ -39,5 +41,6 @@ __all__ = [
     "ResponseContext",
     "ResponseError",
     "ResponsePlan",
+    "RetreatResponder",
     "default_responders",
 ]

@@ -60,6 +60,9 @@ class ResponseContext:
     hazard_cells: frozenset[Cell] = frozenset()
     replan: bool = True
     """Coverage will be replanned from wherever the recovery leaves the robot."""
+    seen: int = 1
+    """How many times the pipeline has detected this anomaly, this detection included (the
+    detection memory's count): a responder can give up on a place it failed at before."""
 
     @property
     def detection_cell(self) -> Cell:
@@ -87,6 +90,12 @@ class ResponsePlan:
     keep_clear: bool = False
     failure_message: str | None = None
     """What to ask the person if the tree fails (None: the controller's generic request)."""
+    blocks: tuple[Cell, ...] = ()
+    """Cells to mark blocked in the robot's map as the recovery starts: no later route
+    enters them, and the run reports them as not cleanable."""
+    replan: bool | None = None
+    """True: coverage is replanned after this recovery whatever the run's setting (a route
+    around newly blocked cells needs a new plan); None: the run's setting."""
 
 
 class Responder(Protocol):

@@ -1,0 +1,128 @@
+"""The fallback for errors nobody listed: the progress checker, the generic recovery, and the
+blocked cells in the robot's map. Pure logic: no MuJoCo."""
+
+from __future__ import annotations
+
+import math
+
+from app.maps import GridMap, without_cells
+from app.pipeline.detection.base import Cause, Detection, Observation
+from app.pipeline.detection.progress import ProgressChecker
+from app.pipeline.planning.coverage import plan_coverage
+from app.pipeline.planning.route_planners import planners_avoiding
+from app.pipeline.recovery.fmea import Solution, SolutionKind
+from app.pipeline.recovery.memory import DetectionMemory
+from app.pipeline.recovery.responders import ResponseContext, RetreatResponder
+from app.pipeline.robot_io import Contacts, ImuReading, Pose2D
+
+ROOM = "\n".join(["##########"] + ["#........#"] * 2 + ["#D.......#"] + ["#........#"] * 2)
+ROOM += "\n##########"
+GRID = GridMap.from_text(ROOM, name="room")
+TICK = 0.05
+
+
+def observe(t: float, x: float, *, goal: bool | None = True, yaw: float = 0.0) -> Observation:
+    y = GRID.cell_to_world(GRID.dock)[1]
+    return Observation(
+        tick=round(t / TICK),
+        sim_time=t,
+        pose=Pose2D(x, y, yaw),
+        imu=ImuReading((1.0, 0.0, 0.0, 0.0), (0, 0, 0), (0, 0, 0)),
+        contacts=Contacts(True, (True, True)),
+        cell=GRID.world_to_cell(x, y),
+        odometry=(t * 0.3, t * 0.3),
+        goal_active=goal,
+    )
+
+
+def watch(checker: ProgressChecker, seconds: float, x_of, **kwargs) -> list[Detection]:
+    found = []
+    for k in range(round(seconds / TICK) + 1):
+        d = checker.detect(observe(k * TICK, x_of(k * TICK), **kwargs))
+        if d is not None:
+            found.append(d)
+    return found
+
+
+def test_no_progress_for_ten_seconds_with_a_goal_fires_and_names_the_cell_ahead():
+    checker = ProgressChecker(GRID)
+    x0 = GRID.cell_to_world((3, 3))[0]
+    (found,) = watch(checker, 12.0, lambda t: x0 + 0.001 * t)
+    assert found.cause is Cause.NO_PROGRESS
+    assert found.sim_time == 10.0
+    assert found.cells == ((3, 4),)  # the cell its front presses into, east
+    assert found.evidence["rule"] == "no_progress" and found.evidence["progress_m"] < 0.1
+    assert found.evidence["wheel_travel_m"] > 2.5  # the wheels kept turning
+
+
+def test_moving_robots_and_robots_without_a_goal_never_fire():
+    x0 = GRID.cell_to_world((3, 2))[0]
+    assert watch(ProgressChecker(GRID), 30.0, lambda t: x0 + 0.012 * t) == []  # slow but going
+    assert watch(ProgressChecker(GRID), 30.0, lambda t: x0, goal=False) == []  # waiting
+    assert watch(ProgressChecker(GRID), 30.0, lambda t: x0, goal=None) == []  # nobody said
+
+
+def test_still_stuck_it_fires_again_one_window_later():
+    x0 = GRID.cell_to_world((3, 3))[0]
+    found = watch(ProgressChecker(GRID), 21.0, lambda t: x0)
+    assert [d.sim_time for d in found] == [10.0, 20.0]
+
+
+def test_the_probe_names_no_cell_when_the_robot_faces_a_wall():
+    x = GRID.cell_to_world((3, 8))[0]
+    (found,) = watch(ProgressChecker(GRID), 10.0, lambda t: x)
+    assert found.cells == ()
+    assert ProgressChecker(None).blocking_cells(observe(0.0, x)) == ()  # no map, no cells
+
+
+def context(seen: int = 1) -> ResponseContext:
+    x, y = GRID.cell_to_world((3, 3))
+    detection = Detection(Cause.NO_PROGRESS, ((3, 4),), {}, 10.0, robot_cell=(3, 3))
+    return ResponseContext(
+        grid=GRID,
+        detection=detection,
+        solution=Solution(SolutionKind.BT, tree="retreat_and_navigate_around"),
+        robot_cell=(3, 3),
+        pose=Pose2D(x, y, 0.0),
+        seen=seen,
+    )
+
+
+def test_the_generic_recovery_backs_up_turns_away_and_blocks_the_cell():
+    plan = RetreatResponder().plan(context())
+    kinds = [ins.kind.value for ins in plan.instructions]
+    assert kinds == ["drive", "turn_to"]
+    assert plan.instructions[0].distance_m < 0
+    assert abs(abs(plan.instructions[1].heading) - math.pi / 2) < 1e-9  # a quarter turn
+    assert plan.blocks == ((3, 4),) and plan.replan is True
+    assert "Robot stuck at cell [3, 4]" in (plan.failure_message or "")
+
+
+def test_stuck_twice_in_one_place_asks_a_person_naming_the_cell():
+    plan = RetreatResponder().plan(context(seen=2))
+    assert plan.tree == "await_manual_intervention"
+    assert plan.intervention == "Robot stuck at cell [3, 4], please help, then acknowledge"
+    assert plan.blocks == ((3, 4),)
+
+
+def test_memory_keeps_blocked_cells_per_anomaly():
+    memory = DetectionMemory()
+    entry = memory.remember(Detection(Cause.NO_PROGRESS, ((3, 4),), {}, 10.0))
+    memory.block(entry, [(3, 4)])
+    again = Detection(Cause.NO_PROGRESS, ((2, 4),), {}, 30.0)
+    assert memory.match(again) is entry  # a cell away: the same place
+    assert memory.blocked() == {(3, 4)}
+    assert entry.to_dict()["blocked"] == [[3, 4]]
+
+
+def test_plans_never_enter_blocked_cells_and_drop_what_they_cut_off():
+    blocked = {(1, 4), (2, 4), (3, 4), (4, 4), (5, 4)}  # a wall of boxes across the room
+    plan_route, path_to = planners_avoiding(GRID, frozenset, blocked=lambda: blocked)
+    instructions = plan_route(GRID.dock, frozenset())
+    visited = {ins.cell for ins in instructions if ins.cell is not None}
+    assert not visited & blocked
+    assert max(c for _, c in visited) == 3  # the far side is cut off: no target there
+    robots_map = without_cells(GRID, blocked)
+    assert set(robots_map.reachable_cells()) == {c for c in GRID.reachable_cells() if c[1] < 4}
+    assert set(plan_coverage(robots_map, GRID.dock).cells) == set(robots_map.reachable_cells())
+    assert not set(path_to(GRID.dock, (1, 1))) & blocked
