@@ -39,8 +39,9 @@ class ProgressChecker:
     """Less than `required_m` of progress in `window_s` with a goal active (NO_PROGRESS).
 
     The clock runs only while `Observation.goal_active` is true (the runtime always says): a
-    recovery's own motion, a wait for a person and a pause are not watched. After firing it starts a new window, so a
-    robot still stuck fires again (the recovery's rule for "stuck twice in one place").
+    recovery's own motion, a wait for a person and a pause are not watched. After firing it
+    starts a new window, so a robot still stuck fires again (the recovery's rule for "stuck
+    twice in one place").
     """
 
     grid: GridMap | None = None
