@@ -84,7 +84,8 @@ def test_tree_names_are_checked_against_what_the_caller_knows():
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (lambda d: d["rows"][2].update(cause="gremlins"), r"row 2.*'cause'.*gremlins"),
+        (lambda d: d["rows"][2].update(cause="Gremlins!"), r"row 2.*'cause'.*Gremlins!"),
+        (lambda d: d["rows"][2].update(cause=""), r"row 2.*'cause' must be a non-empty"),
         (lambda d: d["rows"][3].pop("severity"), r"row 3 \(shear_cliff\): missing field"),
         (lambda d: d["rows"][0].update(colour="red"), r"row 0.*unknown field.*colour"),
         (lambda d: d["rows"][4]["severity"].update(level="fatal"), r"row 4.*severity.level"),

@@ -15,7 +15,14 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from app.maps import Cell, GridMap
-from app.pipeline.detection.base import Cause, Detection, DetectionSource, Detector, Observation
+from app.pipeline.detection.base import (
+    Cause,
+    CustomCause,
+    Detection,
+    DetectionSource,
+    Detector,
+    Observation,
+)
 from app.pipeline.detection.cable import BrushLoadDetector, CableDetector
 from app.pipeline.detection.oracle import InjectedAnomaly, OracleDetector
 from app.pipeline.detection.ridges import RidgeSensor
@@ -39,7 +46,7 @@ class DetectorBank:
 
     def inject(
         self,
-        cause: Cause | str,
+        cause: Cause | CustomCause | str,
         cells: Iterable[Cell] = (),
         *,
         evidence: Mapping[str, Any] | None = None,
@@ -47,13 +54,16 @@ class DetectorBank:
     ) -> None:
         """Queue a detection (the fake-detection publisher); it enters on the next `run`.
 
-        Raises ValueError for an unknown cause.
+        A string names a built-in cause; a cause of the operator's own FMEA rows comes as its
+        `CustomCause` (the caller checked it against the table). Raises ValueError for an
+        unknown cause.
         """
-        try:
-            cause = Cause(cause)
-        except ValueError:
-            known = ", ".join(c.value for c in Cause)
-            raise ValueError(f"unknown detection cause {cause!r} (known: {known})") from None
+        if not isinstance(cause, CustomCause):
+            try:
+                cause = Cause(cause)
+            except ValueError:
+                known = ", ".join(c.value for c in Cause)
+                raise ValueError(f"unknown detection cause {cause!r} (known: {known})") from None
         self._injected.append(
             Detection(
                 cause=cause,

@@ -9,6 +9,7 @@ once per tick: it disarms when it fires and re-arms only when the situation has 
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
@@ -52,6 +53,51 @@ class DetectionSource(StrEnum):
     """Handed in from outside (the fake-detection publisher: API, tests, scenario scripts)."""
 
 
+CUSTOM_CAUSE_PATTERN = re.compile(r"[a-z][a-z0-9_]{0,63}")
+"""What a cause of the operator's own may be called: a lower-case identifier, as the built-in
+ones are (it goes into events, logs and URL paths)."""
+
+
+class CustomCause(str):
+    """A cause that is not one of `Cause`: a row the operator added to the FMEA table.
+
+    No detector raises one; only the fake-detection injector does. It reads like a `Cause`
+    member (`.value`, equal to its name) so the pipeline handles both alike, and one object
+    stands for each name (`custom_cause`), so the identity checks that compare causes hold.
+    """
+
+    __slots__ = ()
+
+    @property
+    def value(self) -> str:
+        return str.__str__(self)
+
+
+_CUSTOM_CAUSES: dict[str, CustomCause] = {}
+
+
+def custom_cause(name: str) -> CustomCause:
+    """The one `CustomCause` of `name`. Raises ValueError for a built-in cause's name or a
+    name that is not a lower-case identifier (`CUSTOM_CAUSE_PATTERN`)."""
+    if not isinstance(name, str) or not CUSTOM_CAUSE_PATTERN.fullmatch(name):
+        raise ValueError(
+            f"{name!r} is not a cause name (a lower-case letter, then up to 63 lower-case "
+            "letters, digits or '_')"
+        )
+    if name in Cause._value2member_map_:
+        raise ValueError(f"{name!r} is a built-in cause, not a custom one")
+    return _CUSTOM_CAUSES.setdefault(name, CustomCause(name))
+
+
+def parse_cause(name: str) -> Cause | CustomCause:
+    """A built-in cause by its value, else the custom cause of that name (ValueError when the
+    name cannot be one)."""
+    try:
+        return Cause(name)
+    except ValueError:
+        return custom_cause(name)
+
+
 @dataclass(frozen=True)
 class Detection:
     """One detection: what the detector saw, where, and when.
@@ -63,7 +109,8 @@ class Detection:
     tick it entered the pipeline on, so the responder can report its latency in ticks.
     """
 
-    cause: Cause
+    cause: Cause | CustomCause
+    """A built-in cause; a custom one only in an injected detection."""
     cells: tuple[Cell, ...]
     evidence: Mapping[str, Any]
     sim_time: float
