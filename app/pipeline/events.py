@@ -127,7 +127,9 @@ class RunFinished(Event):
 @dataclass(frozen=True, kw_only=True)
 class DetectionEvent(Event):
     """A detector (or an injection) reported something; `handling` says what was done with it:
-    "responding", "busy" (another response is running) or "no_fmea_row"."""
+    "responding", "queued", "merged", "keep_clear" or "no_fmea_row". `fmea_row` is the row the
+    table answered it with when it came in (`{"cause", "solution"}`), None without one; a
+    queued detection is looked up again when it is taken up (its fmea_match event says)."""
 
     kind: ClassVar[str] = "detection"
     cause: str
@@ -137,6 +139,7 @@ class DetectionEvent(Event):
     anomaly_id: str | None
     tick: int
     handling: str
+    fmea_row: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -149,6 +152,21 @@ class FmeaMatchEvent(Event):
     solution: str
     severity_kind: str
     severity_level: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class FmeaChangedEvent(Event):
+    """A row of the live run's FMEA table was added, changed or removed (an edit through the
+    API); it answers detections from the next tick on. `fields` are the row fields that
+    changed; the solutions (`{"kind", "tree"}` or `{"kind", "message"}`) are None where there
+    is no row."""
+
+    kind: ClassVar[str] = "fmea_changed"
+    cause: str
+    change: str
+    fields: tuple[str, ...]
+    old_solution: dict[str, str] | None
+    new_solution: dict[str, str] | None
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -27,7 +27,7 @@ import dataclasses
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future
 from typing import Any
 
@@ -41,9 +41,9 @@ from app.pipeline.behaviour.recovery_trees import MOVE_CABLE
 from app.pipeline.control.follower import FollowerConfig
 from app.pipeline.control.footprint import cell_centre_reached
 from app.pipeline.detection.base import Cause, Observation
-from app.pipeline.events import Event, EventBus, RunFinished, StateChanged
+from app.pipeline.events import Event, EventBus, FmeaChangedEvent, RunFinished, StateChanged
 from app.pipeline.recovery.controller import ResponderState
-from app.pipeline.recovery.fmea import FmeaTable
+from app.pipeline.recovery.fmea import FmeaTable, RowChange
 from app.pipeline.recovery.records import Intervention, InterventionError
 from app.runtime.build import build_pipeline, load_run_fmea
 from app.runtime.owner import CommandHandler, CommandQueue, OwnerThread, RateMeter, RunEnded
@@ -175,6 +175,7 @@ class Run:
         if self.recovery is not None:
             handlers["inject_detection"] = self.inject_detection
             handlers["ack"] = self.acknowledge
+            handlers["set_fmea"] = self.set_fmea
         for name, handler in handlers.items():
             self._commands.register(name, handler)
         self._owner = OwnerThread(
@@ -393,14 +394,39 @@ class Run:
 
     def inject_detection(self, cause: str, cells: Any = None) -> dict[str, Any]:
         """Command: the fake-detection publisher. The detection enters the detector bank's
-        output on the next pipeline tick, exactly where a detector's would (ValueError for an
-        unknown cause)."""
+        output on the next pipeline tick, exactly where a detector's would. `cause` is a
+        built-in cause or one of the run's FMEA table (a custom cause: only this injector
+        raises those); ValueError for any other."""
         bank = self.detector_bank
         if bank is None:
             raise KeyError("this run has no recovery pipeline (scenario pipeline is off)")
         parsed = [(int(r), int(c)) for r, c in (cells or ())]
-        bank.inject(cause, parsed, evidence={"injected": True})
+        row = self.fmea.lookup(cause) if self.fmea is not None else None
+        bank.inject(row.cause if row is not None else cause, parsed, evidence={"injected": True})
         return {"cause": str(cause), "cells": [list(c) for c in parsed]}
+
+    def set_fmea(self, table: FmeaTable, changed: Sequence[RowChange] = ()) -> int:
+        """Command: answer detections with `table` from the next tick on (a live edit). A
+        response already running keeps the row it started with; queued detections are looked
+        up in the new table when taken up. Publishes one fmea_changed event per change in
+        `changed`; returns how many."""
+        ctl = self.recovery
+        if ctl is None:
+            raise KeyError("this run has no recovery pipeline (scenario pipeline is off)")
+        # Commands run between ticks on the owner thread: the controller never sees a table
+        # change in the middle of a lookup.
+        self.fmea = table
+        ctl.fmea = table
+        for change in changed:
+            self._publish_event(
+                FmeaChangedEvent,
+                cause=change.cause,
+                change=change.change,
+                fields=change.fields,
+                old_solution=change.old_solution,
+                new_solution=change.new_solution,
+            )
+        return len(changed)
 
     def acknowledge(self, intervention_id: int | str | None = None) -> dict[str, Any]:
         """Command: a person acknowledges intervention `intervention_id` (None: the pending one).

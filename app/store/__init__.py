@@ -2,7 +2,9 @@
 
 `RunStore` keeps what the server has run so that it survives restarts: a row per run (what it
 ran, its state, when it started and ended, its progress and its result) and every event of the
-run's bus. The server reads past runs from here, and only the current run stays in memory.
+run's bus. The server reads past runs from here, and only the current run stays in memory. It
+also keeps the FMEA table once it has been edited through the API (`fmea`, `save_fmea`): the
+bundled fmea.json is never written.
 
 Writing never blocks the caller, which is usually the run's owner thread: events go on a bounded
 queue to one writer thread (when it is full they are dropped, counted and logged), and changes

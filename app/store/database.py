@@ -17,6 +17,8 @@ INTERRUPTED = "interrupted"
 APPLICATION_ID = 0x56414331
 """Marks the file as a run history (SQLite's application_id header field, "VAC1")."""
 SCHEMA_VERSION = 1
+"""Adding a table (the edited FMEA table's) kept it at 1: an older server neither reads nor
+minds it."""
 
 
 _SCHEMA = """
@@ -52,6 +54,11 @@ CREATE TABLE IF NOT EXISTS events (
     data TEXT NOT NULL,           -- JSON object
     PRIMARY KEY (run_id, seq)
 ) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS fmea (
+    id INTEGER PRIMARY KEY CHECK (id = 1),  -- one edited FMEA table per history
+    data TEXT NOT NULL,           -- JSON: {"version": 1, "rows": [...]}, as fmea.json
+    updated_at REAL NOT NULL      -- Unix time of the last edit
+);
 """
 
 

@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from app.store.database import _open
+from app.store.database import StoreError, _open
 from app.store.rows import _checked, _column, _dumps, _run_dict
 
 log = logging.getLogger("app.store")
@@ -317,6 +317,42 @@ class RunStore:
              "wall_time": r["wall_time"], "data": json.loads(r["data"])}
             for r in rows
         ]  # fmt: skip
+
+    # -- the edited FMEA table ---------------------------------------------------------------
+    def fmea(self) -> dict[str, Any] | None:
+        """The FMEA table last saved by `save_fmea` (its JSON form), or None when the table has
+        never been edited (the server then uses its fmea.json)."""
+        with self._db_lock:
+            row = self._conn.execute("SELECT data FROM fmea WHERE id = 1").fetchone()
+        if row is None:
+            return None
+        data = json.loads(row["data"])
+        return data if isinstance(data, dict) else None
+
+    def save_fmea(self, data: dict[str, Any]) -> None:
+        """Keep an edited FMEA table (committed before this returns: an edit the API confirmed
+        survives a crash). Raises StoreError when it cannot be written."""
+        text = json.dumps(data, separators=(",", ":"))
+        self._write_fmea(
+            "INSERT OR REPLACE INTO fmea (id, data, updated_at) VALUES (1, ?, ?)",
+            (text, time.time()),
+        )
+
+    def forget_fmea(self) -> None:
+        """Drop the edited table: from now on the server's fmea.json is the table again."""
+        self._write_fmea("DELETE FROM fmea", ())
+
+    def _write_fmea(self, sql: str, params: tuple[Any, ...]) -> None:
+        if self._closed:
+            raise StoreError("run history: closed, the FMEA table cannot be saved")
+        try:
+            with self._db_lock:
+                # One statement in autocommit mode: its own transaction, between the writer's.
+                self._conn.execute(sql, params)
+        except sqlite3.Error as exc:
+            raise StoreError(
+                f"run history {self.path}: the FMEA table was not saved: {exc}"
+            ) from None
 
 
 # -- helpers -----------------------------------------------------------------------------------

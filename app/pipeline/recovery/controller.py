@@ -229,7 +229,7 @@ class RecoveryController:
             else:
                 self._queue.add(d)
                 handling = "queued"
-            self._record_detection(d, handling)
+            self._record_detection(d, handling, rows[id(d)])
             self.memory.remember(d)
         if avoided is not None:
             self._avoid(avoided)
@@ -306,9 +306,12 @@ class RecoveryController:
         found = [d for d, _ in answered]
         return max(answered, key=lambda pair: priority(pair[0], pair[1], found)[:2])[0]
 
-    def _record_detection(self, d: Detection, handling: str) -> None:
+    def _record_detection(self, d: Detection, handling: str, row: FmeaRow | None) -> None:
+        # The row as it was when the detection came in: the table may be edited live later.
+        matched = {"cause": row.cause.value, "solution": row.solution.to_dict()} if row else None
         entry = d.to_dict()
         entry["handling"] = handling
+        entry["fmea_row"] = matched
         self.detections.append(entry)
         self._detection_entries[id(d)] = entry
         self._emit(
@@ -320,6 +323,7 @@ class RecoveryController:
             anomaly_id=d.anomaly_id,
             tick=d.tick,
             handling=handling,
+            fmea_row=matched,
         )
 
     # -- starting a response --------------------------------------------------------------
@@ -502,7 +506,7 @@ class RecoveryController:
             robot_cell=obs.cell,
             anomaly_id=record.detection.anomaly_id,
         )
-        self._record_detection(again, "responding")
+        self._record_detection(again, "responding", record.row)
         self.memory.remember(again)
         self._respond(again, record.row, obs, attempt=attempt + 1)
         return False
