@@ -8,9 +8,9 @@ route lists in OpenAPI every 4xx it can answer, the request guards' (app.api.sec
 from __future__ import annotations
 
 import importlib.metadata
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Query, Request, Response
+from fastapi import APIRouter, Body, Query, Request, Response
 from fastapi.responses import FileResponse
 
 from app.api import schemas as s
@@ -87,6 +87,68 @@ def maps(service: ServiceDep) -> list[s.MapInfo]:
 @router.get("/fmea", response_model=list[s.FmeaRow], tags=["meta"], responses=_errors())
 def fmea(service: ServiceDep) -> list[s.FmeaRow]:
     return service.fmea()
+
+
+# The FMEA bodies are checked by the FMEA parser, not pydantic, so that every error names the
+# row (index and cause) and the field; the schemas below only document them.
+_TABLE_BODY = {"type": "array", "items": {"$ref": "#/components/schemas/FmeaRow"}}
+_ROW_BODY = {
+    **s.FmeaRow.model_json_schema(ref_template="#/components/schemas/{model}"),
+    "title": "FmeaRowPatch",
+    "description": "Fields of the row to change; each given replaces the row's (a solution or "
+    "a severity whole). `cause`, if given, must be the row's own: renaming is a PUT.",
+    "additionalProperties": False,
+}
+_ROW_BODY.pop("required")  # any of the fields
+_ROW_BODY.pop("$defs", None)  # FmeaSolution and FmeaSeverity are components already (FmeaRow)
+
+
+def _json_body(schema: dict) -> dict:
+    return {"requestBody": {"required": True, "content": {"application/json": {"schema": schema}}}}
+
+
+@router.put(
+    "/fmea",
+    response_model=list[s.FmeaRow],
+    tags=["meta"],
+    responses=_errors(409, 422, write=True),
+    openapi_extra=_json_body(_TABLE_BODY),
+)
+def replace_fmea(rows: Annotated[list[Any], Body()], service: ServiceDep) -> list[s.FmeaRow]:
+    """Replace the FMEA table (its rows, as GET lists them). It is kept in the run history
+    and answers the live run's detections from its next tick on; each row that changed is an
+    `fmea_changed` event of the live run."""
+    return service.replace_fmea(rows)
+
+
+@router.delete(
+    "/fmea", response_model=list[s.FmeaRow], tags=["meta"], responses=_errors(409, write=True)
+)
+def reset_fmea(service: ServiceDep) -> list[s.FmeaRow]:
+    """Forget the edits: the server's FMEA file (VACUUM_FMEA_PATH) is the table again."""
+    return service.reset_fmea()
+
+
+@router.patch(
+    "/fmea/{cause}",
+    response_model=s.FmeaRow,
+    tags=["meta"],
+    responses=_errors(404, 409, 422, write=True),
+    openapi_extra=_json_body(_ROW_BODY),
+)
+def patch_fmea(
+    cause: str, patch: Annotated[dict[str, Any], Body()], service: ServiceDep
+) -> s.FmeaRow:
+    """Change fields of one row (its solution, say); applied and kept as PUT is."""
+    return service.patch_fmea(cause, patch)
+
+
+@router.get(
+    "/recovery-trees", response_model=list[s.RecoveryTreeInfo], tags=["meta"], responses=_errors()
+)
+def recovery_trees(service: ServiceDep) -> list[s.RecoveryTreeInfo]:
+    """The behaviour trees an FMEA row's solution may name."""
+    return service.recovery_trees()
 
 
 @router.get(

@@ -357,6 +357,15 @@ class FmeaRow(BaseModel):
     severity: FmeaSeverity | None = None
 
 
+class RecoveryTreeInfo(BaseModel):
+    """A behaviour tree an FMEA row's solution may name."""
+
+    name: str
+    responder: bool
+    """Whether a responder plans its instructions; a row naming a tree without one asks a
+    person instead ("No responder for solution ...")."""
+
+
 class EventMessage(BaseModel):
     """One pipeline event on the websocket (`type` is the event kind, e.g. "detection")."""
 

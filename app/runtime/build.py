@@ -34,6 +34,14 @@ def load_run_fmea(path: Path) -> FmeaTable:
     return load_fmea(path, known_trees=known_tree_names())
 
 
+def tree_responders() -> dict[str, bool]:
+    """Every tree an FMEA row may name, and whether a responder plans its instructions. A row
+    may name one without (the bundled table does, for causes not handled yet): its detection
+    then asks a person ("No responder for solution ...")."""
+    planned = set(default_responders())
+    return {name: name in planned for name in sorted(known_tree_names())}
+
+
 @dataclass
 class Pipeline:
     """What build_pipeline wires: the executor always; detectors and the recovery controller
