@@ -181,8 +181,7 @@ def test_edits_are_kept_in_the_run_history_not_in_fmea_json(serve, settings_for_
         reset = client.delete("/api/fmea")
         assert reset.status_code == 200
         assert [r["solution"] for r in reset.json()] == [
-            {"tree": None, "message": None, **r["solution"]}
-            for r in json.loads(bundled)["rows"]
+            {"tree": None, "message": None, **r["solution"]} for r in json.loads(bundled)["rows"]
         ]
     with serve(settings) as base, httpx.Client(base_url=base, timeout=30) as client:
         row = next(r for r in client.get("/api/fmea").json() if r["cause"] == "shear_cliff")

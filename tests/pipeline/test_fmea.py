@@ -10,14 +10,17 @@ from pathlib import Path
 import pytest
 
 from app.pipeline.behaviour.recovery_trees import known_tree_names
-from app.pipeline.detection.base import Cause
+from app.pipeline.detection.base import Cause, CustomCause, parse_cause
 from app.pipeline.recovery.fmea import (
     FmeaError,
     FmeaTable,
+    RowChange,
     SeverityKind,
     SeverityLevel,
     SolutionKind,
+    changes,
     load_fmea,
+    patch_row,
 )
 
 FMEA_JSON = Path(__file__).resolve().parents[2] / "fmea.json"
@@ -123,3 +126,95 @@ def test_lookup_of_a_cause_without_a_row_is_none():
     table = FmeaTable.from_dict(data, known_trees=TREES)
     assert table.lookup(Cause.WHEELS_OFF_GROUND) is None
     assert table.trees() == {"perpendicular_alignment_to_doorway", "move_cable"}
+
+
+def test_errors_carry_the_row_the_cause_and_the_field():
+    data = _bundled()
+    data["rows"][1]["solution"]["tree"] = "wiggle_free"
+    with pytest.raises(FmeaError) as caught:
+        FmeaTable.from_dict(data, known_trees=TREES)
+    assert (caught.value.row, caught.value.cause, caught.value.field) == (
+        1,
+        "cable",
+        "solution.tree",
+    )
+    data = _bundled()
+    data["rows"].append(copy.deepcopy(data["rows"][2]))
+    with pytest.raises(FmeaError) as caught:
+        FmeaTable.from_dict(data, known_trees=TREES)
+    assert (caught.value.row, caught.value.cause, caught.value.field) == (
+        8,
+        "wheels_off_ground",
+        "cause",
+    )
+
+
+def test_a_cause_of_the_operators_own_is_a_row_like_any_other():
+    data = _bundled()
+    sock = copy.deepcopy(data["rows"][6])
+    sock["cause"] = "sock_under_sofa"
+    data["rows"].append(sock)
+    table = FmeaTable.from_dict(data, known_trees=TREES)
+    row = table.lookup("sock_under_sofa")
+    assert row is not None and isinstance(row.cause, CustomCause)
+    # One object per name, so the pipeline's identity checks between causes hold.
+    assert row.cause is parse_cause("sock_under_sofa") and row.cause.value == "sock_under_sofa"
+    assert parse_cause("cable") is Cause.CABLE
+    assert table.to_dict()["rows"][-1] == sock
+    for name in ("Sock", "sock under sofa", "_sock", "x" * 65):
+        with pytest.raises(ValueError, match="not a cause name"):
+            parse_cause(name)
+
+
+def test_a_listed_row_with_the_other_kinds_key_null_is_accepted():
+    data = _bundled()
+    data["rows"][0]["solution"]["message"] = None
+    data["rows"][2]["solution"]["tree"] = None
+    assert FmeaTable.from_dict(data, known_trees=TREES) == load_fmea(FMEA_JSON, known_trees=TREES)
+
+
+def test_patch_row_replaces_the_fields_it_gives_and_validates_the_table():
+    table = load_fmea(FMEA_JSON, known_trees=TREES)
+    manual = {"kind": "manual", "message": "Carry it down"}
+    patched = patch_row(table, "shear_cliff", {"solution": manual}, known_trees=TREES)
+    row = patched.lookup(Cause.SHEAR_CLIFF)
+    assert row is not None and row.solution.to_dict() == manual
+    assert row.severity == table.lookup(Cause.SHEAR_CLIFF).severity
+    assert patched.index("shear_cliff") == table.index("shear_cliff") == 3
+    assert table.lookup(Cause.SHEAR_CLIFF).solution.kind is SolutionKind.BT  # unchanged
+    with pytest.raises(KeyError):
+        patch_row(table, "lava", {"solution": manual}, known_trees=TREES)
+    with pytest.raises(FmeaError, match=r"row 3 \(shear_cliff\).*unknown tree") as caught:
+        patch_row(
+            table, "shear_cliff", {"solution": {"kind": "bt", "tree": "x"}}, known_trees=TREES
+        )
+    assert caught.value.field == "solution.tree"
+    with pytest.raises(FmeaError, match="cannot be changed") as caught:
+        patch_row(table, "cable", {"cause": "rope"}, known_trees=TREES)
+    assert caught.value.field == "cause"
+    with pytest.raises(FmeaError, match="unknown field") as caught:
+        patch_row(table, "cable", {"colour": "red"}, known_trees=TREES)
+    assert caught.value.field == "colour"
+
+
+def test_changes_between_two_tables_row_by_row():
+    table = load_fmea(FMEA_JSON, known_trees=TREES)
+    manual = {"kind": "manual", "message": "Carry it down"}
+    edited = patch_row(table, "shear_cliff", {"solution": manual}, known_trees=TREES)
+    data = edited.to_dict()
+    sock = {**data["rows"][0], "cause": "sock_under_sofa"}
+    data["rows"] = [sock, *reversed(data["rows"][1:])]  # doorway_boundary removed, rest moved
+    new = FmeaTable.from_dict(data, known_trees=TREES)
+    doorway = {"kind": "bt", "tree": "perpendicular_alignment_to_doorway"}
+    assert changes(table, new) == [
+        RowChange("sock_under_sofa", "added", tuple(sock), None, doorway),
+        RowChange(
+            "shear_cliff",
+            "changed",
+            ("solution",),
+            {"kind": "bt", "tree": "retreat_and_navigate_around"},
+            manual,
+        ),
+        RowChange("doorway_boundary", "removed", tuple(sock), doorway, None),
+    ]
+    assert changes(table, table) == []
