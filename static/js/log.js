@@ -1,6 +1,7 @@
 // The event log: one line per event of the stream, newest first, tinted with the state colour
 // the event leads to (the same hues as the pill and the banner).
 import { $, el } from "./dom.js";
+import { solutionText } from "./fmea.js";
 import { clock, words } from "./format.js";
 
 const MAX_LINES = 300;
@@ -17,13 +18,21 @@ const TONES = {
   error_state_ended: () => "cleaning",
   run_finished: (e) => (e.data.success ? "docked" : "error"),
   anomaly_changed: () => "paused",
+  fmea_changed: () => "returning",
 };
+
+// Which row answered a detection (as the table was then), and what became of it.
+function answered(d) {
+  const handling = d.handling && d.handling !== "responding" && d.handling !== "no_fmea_row" ? `, ${words(d.handling)}` : "";
+  return ` → ${solutionText(d.fmea_row ? d.fmea_row.solution : null)}${handling}`;
+}
 
 function describe(event) {
   const d = event.data || {};
   switch (event.type) {
     case "state_changed": return `state ${words(d.previous)} → ${words(d.state)}${d.detail ? ` (${words(d.detail)})` : ""}`;
-    case "detection": return `detected ${words(d.cause)}${d.cells && d.cells.length ? ` at ${JSON.stringify(d.cells[0])}` : ""}`;
+    case "detection": return `detected ${words(d.cause)}${d.cells && d.cells.length ? ` at ${JSON.stringify(d.cells[0])}` : ""}${answered(d)}`;
+    case "fmea_changed": return `FMEA row ${words(d.cause)} ${d.change}: ${d.change === "added" ? solutionText(d.new_solution) : d.change === "removed" ? solutionText(d.old_solution) : `${solutionText(d.old_solution)} → ${solutionText(d.new_solution)}`}`;
     case "fmea_match": return `FMEA: ${words(d.cause)} → ${d.solution_kind === "manual" ? "manual" : `tree ${d.solution}`} (${d.severity_level})`;
     case "intervention_raised": return `manual intervention: ${d.message || words(d.cause)}`;
     case "intervention_acked": return `intervention ${d.intervention_id} acknowledged (${d.by})`;

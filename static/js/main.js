@@ -3,8 +3,9 @@
 // no outside assets; the 3D view is viser's own page in an iframe.
 import { api, apiToken, askToken } from "./api.js";
 import { renderBanner, wireBanner } from "./banner.js";
-import { buildDetection, renderDetection } from "./detection.js";
+import { buildDetection, renderDetection, showCauses } from "./detection.js";
 import { connectEvents } from "./events.js";
+import { buildFmea, onFmeaRows, reloadFmea } from "./fmea.js";
 import { logEvent } from "./log.js";
 import { drawMap } from "./map.js";
 import { buildResults } from "./results.js";
@@ -24,6 +25,7 @@ function onEvent(event) {
     if (event.data) setSnapshot(event.data);
   } else if (event.type !== "dropped") {
     logEvent(event);
+    if (event.type === "fmea_changed") reloadFmea();
   }
 }
 
@@ -40,6 +42,8 @@ async function boot() {
   store.kinds = kinds;
   buildRun(maps, health.map);
   buildDetection(fmea);
+  onFmeaRows(showCauses);
+  await buildFmea(fmea);
   buildTools(kinds);
   wireBanner();
   showViewer(health.viser_port, health.viser_loopback);

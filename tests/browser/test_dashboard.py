@@ -8,6 +8,8 @@
 - Flip robot: the "Place robot upright" banner, acknowledged; a cable laid by two clicks; a
   refused placement shows the server's reason.
 - Kinds the dashboard has never seen (served by a stubbed endpoint) get working tools.
+- A row's solution switched in the FMEA card answers the next injected detection (the banner
+  asks with the new message) and the event log says which row matched.
 
 One browser serves every test. The real viser view is loaded by the first-load test only, at a
 low scene rate: its start-up in software WebGL holds the renderer that the dashboard shares with
@@ -383,6 +385,42 @@ def test_flip_acknowledge_cable_and_a_refused_placement(browser, base_url, kinds
         assert near(pixel(page, first), rgb(cable["colour"]))
     finally:
         page.close()
+
+
+def test_a_solution_edited_in_the_fmea_card_answers_the_next_detection(browser, base_url):
+    message = "Carry the robot down the step"
+    page, watch = open_dashboard(browser, base_url)
+    try:
+        start_run(page)
+        line = page.locator("#fmea tr[data-cause=shear_cliff]")
+        assert line.locator("select.fmea-solution").input_value() == "retreat_and_navigate_around"
+        assert line.locator("input.fmea-message").is_hidden()
+        assert line.locator("button.fmea-save").is_disabled()
+        line.locator("select.fmea-solution").select_option("manual")
+        line.locator("input.fmea-message").fill(message)
+        line.locator("button.fmea-save").click()
+        wait_toast(page, "shear cliff → manual")
+        row = next(
+            r for r in httpx.get(f"{base_url}/api/fmea").json() if r["cause"] == "shear_cliff"
+        )
+        assert row["solution"] == {"kind": "manual", "message": message, "tree": None}
+
+        page.select_option("#cause-select", "shear_cliff")
+        assert message in page.inner_text("#cause-solution")
+        page.click("#inject")
+        page.locator("#banner").wait_for(state="visible", timeout=20000)
+        assert page.inner_text("#banner-title") == message
+        page.wait_for_function(
+            "document.querySelector('#log li[data-type=detection]') !== null", timeout=10000
+        )
+        detected = page.inner_text("#log li[data-type=detection]")
+        assert "shear cliff" in detected and f'manual "{message}"' in detected
+        changed = page.inner_text("#log li[data-type=fmea_changed]")
+        assert "retreat_and_navigate_around" in changed and message in changed
+        assert watch.problems == []
+    finally:
+        page.close()
+        httpx.delete(f"{base_url}/api/fmea", timeout=30).raise_for_status()
 
 
 NEW_KINDS = [
