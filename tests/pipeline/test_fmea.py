@@ -218,3 +218,10 @@ def test_changes_between_two_tables_row_by_row():
         RowChange("doorway_boundary", "removed", tuple(sock), doorway, None),
     ]
     assert changes(table, table) == []
+
+
+def test_text_that_could_not_be_written_out_again_is_refused():
+    data = _bundled()
+    data["rows"][2]["solution"]["message"] = "Place robot \ud800upright"
+    with pytest.raises(FmeaError, match=r"row 2.*solution.message"):
+        FmeaTable.from_dict(data, known_trees=TREES)

@@ -239,7 +239,7 @@ def _parse_row(raw: Any, index: int, known_trees: Collection[str], where: str) -
     if extra:
         raise at.error(extra[0], f"unknown field(s) {extra}")
     for key in ("abnormal_skill", "affected_subsystem"):
-        if not isinstance(raw[key], str) or not raw[key].strip():
+        if not _is_text(raw[key]):
             raise at.error(key, f"field '{key}' must be a non-empty string")
     return FmeaRow(
         abnormal_skill=raw["abnormal_skill"],
@@ -248,6 +248,18 @@ def _parse_row(raw: Any, index: int, known_trees: Collection[str], where: str) -
         solution=_parse_solution(raw["solution"], at, known_trees),
         severity=_parse_severity(raw["severity"], at),
     )
+
+
+def _is_text(value: Any) -> bool:
+    """A non-empty string that can be written out again (JSON may carry a lone surrogate,
+    which no UTF-8 answer or file can hold)."""
+    if not isinstance(value, str) or not value.strip():
+        return False
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
 
 
 def _parse_cause(raw: Any, at: _Row) -> Cause | CustomCause:
@@ -290,7 +302,7 @@ def _parse_solution(raw: Any, at: _Row, known_trees: Collection[str]) -> Solutio
         raise at.error(
             f"solution.{extra[0]}", f"field 'solution' of kind manual has unknown field(s) {extra}"
         )
-    if not isinstance(message, str) or not message.strip():
+    if not _is_text(message):
         raise at.error("solution.message", "field 'solution.message' must be a non-empty string")
     return Solution(kind, message=message)
 
