@@ -27,7 +27,7 @@ from app.anomalies import ANOMALY_KINDS, PlacementError, PlacementRequest
 from app.anomalies.base import check_request_cell
 from app.api import convert
 from app.api import schemas as s
-from app.api.errors import InvalidInput, NotFound, WrongState
+from app.api.errors import FIELD_CHARS, InvalidInput, NotFound, WrongState
 from app.api.live import (
     RunRecord,
     api_state,
@@ -668,7 +668,8 @@ def _invalid_fmea(exc: FmeaError, *, in_row: bool) -> InvalidInput:
     """A 422 naming the request field of an FMEA error: "3.solution.tree" in a table (the PUT
     body is the list of rows), "solution.tree" in one row (the PATCH body)."""
     if exc.row is None or in_row:
-        return InvalidInput(str(exc), field=exc.field or "body")
-    return InvalidInput(
-        str(exc), field=".".join(str(p) for p in (exc.row, exc.field) if p is not None)
-    )
+        field_name = exc.field or "body"
+    else:
+        field_name = ".".join(str(p) for p in (exc.row, exc.field) if p is not None)
+    # The field may be a key the client made up: only its first characters.
+    return InvalidInput(str(exc), field=field_name[:FIELD_CHARS])

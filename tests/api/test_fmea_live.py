@@ -129,6 +129,14 @@ def test_errors_name_the_row_and_the_field_and_change_nothing(client):
     missing = client.patch("/api/fmea/lava", json={"solution": {"kind": "manual", "message": "x"}})
     assert missing.status_code == 404 and missing.json()["field"] == "cause"
 
+    # A client's long strings are not echoed whole.
+    for edit in (lambda b: b[0].update(cause="x" * 20_000),
+                 lambda b: b[0].update({"k" * 20_000: 1}),
+                 lambda b: b[1]["solution"].update(tree="t" * 20_000)):  # fmt: skip
+        answer = put(edit)
+        assert answer.status_code == 422 and len(answer.content) < 1500, answer.text[:300]
+        assert len(answer.json()["field"]) <= 64
+
     assert client.get("/api/fmea").json() == rows
 
 

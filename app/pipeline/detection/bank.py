@@ -29,6 +29,7 @@ from app.pipeline.detection.ridges import RidgeSensor
 from app.pipeline.detection.stranding import HighCentredDetector
 from app.pipeline.detection.threshold import ThresholdDetector
 from app.pipeline.detection.wheels import WheelsOffGroundDetector
+from app.quoting import quote
 
 
 class DetectorBank:
@@ -63,7 +64,9 @@ class DetectorBank:
                 cause = Cause(cause)
             except ValueError:
                 known = ", ".join(c.value for c in Cause)
-                raise ValueError(f"unknown detection cause {cause!r} (known: {known})") from None
+                raise ValueError(
+                    f"unknown detection cause {quote(cause)} (known: {known})"
+                ) from None
         self._injected.append(
             Detection(
                 cause=cause,

@@ -17,6 +17,7 @@ from typing import Any, Protocol
 
 from app.maps import Cell, GridMap
 from app.pipeline.robot_io import Contacts, FloorScan, ImuReading, MotorLoads, Pose2D, RobotIO
+from app.quoting import quote
 
 
 class Cause(StrEnum):
@@ -81,11 +82,11 @@ def custom_cause(name: str) -> CustomCause:
     name that is not a lower-case identifier (`CUSTOM_CAUSE_PATTERN`)."""
     if not isinstance(name, str) or not CUSTOM_CAUSE_PATTERN.fullmatch(name):
         raise ValueError(
-            f"{name!r} is not a cause name (a lower-case letter, then up to 63 lower-case "
+            f"{quote(name)} is not a cause name (a lower-case letter, then up to 63 lower-case "
             "letters, digits or '_')"
         )
     if name in Cause._value2member_map_:
-        raise ValueError(f"{name!r} is a built-in cause, not a custom one")
+        raise ValueError(f"{quote(name)} is a built-in cause, not a custom one")
     return _CUSTOM_CAUSES.setdefault(name, CustomCause(name))
 
 

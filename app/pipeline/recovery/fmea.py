@@ -26,6 +26,7 @@ from typing import Any, TypeVar
 
 from app.jsonio import read_json
 from app.pipeline.detection.base import Cause, CustomCause, parse_cause
+from app.quoting import QUOTE_LIMIT, quote
 
 FMEA_VERSION = 1
 
@@ -181,11 +182,13 @@ class FmeaTable:
             raise FmeaError(f"{where}: the table must be a JSON object with 'rows'")
         unknown = sorted(set(data) - {"version", "rows"})
         if unknown:
-            raise FmeaError(f"{where}: unknown top-level field(s) {unknown}", field=unknown[0])
+            raise FmeaError(
+                f"{where}: unknown top-level field(s) {_names(unknown)}", field=unknown[0]
+            )
         version = data.get("version", FMEA_VERSION)
         if version != FMEA_VERSION:
             raise FmeaError(
-                f"{where}: field 'version' must be {FMEA_VERSION}, got {version!r}",
+                f"{where}: field 'version' must be {FMEA_VERSION}, got {quote(version)}",
                 field="version",
             )
         raw_rows = data.get("rows")
@@ -231,13 +234,15 @@ def _parse_row(raw: Any, index: int, known_trees: Collection[str], where: str) -
         raise at.error(None, f"must be an object, got {type(raw).__name__}")
     cause_text = raw.get("cause")
     if isinstance(cause_text, str):
-        at = _Row(f"{at.prefix} ({cause_text})", index, cause_text)
+        # The cause names the row in messages: a client's, so only its first characters.
+        named = cause_text if len(cause_text) <= QUOTE_LIMIT else quote(cause_text)
+        at = _Row(f"{at.prefix} ({named})", index, cause_text)
     missing = [k for k in _ROW_KEYS if k not in raw]
     if missing:
         raise at.error(missing[0], f"missing field(s) {missing}")
     extra = sorted(set(raw) - set(_ROW_KEYS))
     if extra:
-        raise at.error(extra[0], f"unknown field(s) {extra}")
+        raise at.error(extra[0], f"unknown field(s) {_names(extra)}")
     for key in ("abnormal_skill", "affected_subsystem"):
         if not _is_text(raw[key]):
             raise at.error(key, f"field '{key}' must be a non-empty string")
@@ -248,6 +253,12 @@ def _parse_row(raw: Any, index: int, known_trees: Collection[str], where: str) -
         solution=_parse_solution(raw["solution"], at, known_trees),
         severity=_parse_severity(raw["severity"], at),
     )
+
+
+def _names(keys: list[str], most: int = 5) -> str:
+    """Field names a client sent, as an error repeats them: a few, each cut short."""
+    shown = ", ".join(quote(k) for k in keys[:most])
+    return f"[{shown}{', ...' if len(keys) > most else ''}]"
 
 
 def _is_text(value: Any) -> bool:
@@ -286,21 +297,24 @@ def _parse_solution(raw: Any, at: _Row, known_trees: Collection[str]) -> Solutio
         tree = raw.get("tree")
         if extra:
             raise at.error(
-                f"solution.{extra[0]}", f"field 'solution' of kind bt has unknown field(s) {extra}"
+                f"solution.{extra[0]}",
+                f"field 'solution' of kind bt has unknown field(s) {_names(extra)}",
             )
         if not isinstance(tree, str) or not tree:
             raise at.error("solution.tree", "field 'solution.tree' must name a behaviour tree")
         if tree not in known_trees:
             known = ", ".join(sorted(known_trees)) or "none"
             raise at.error(
-                "solution.tree", f"field 'solution.tree': unknown tree {tree!r} (known: {known})"
+                "solution.tree",
+                f"field 'solution.tree': unknown tree {quote(tree)} (known: {known})",
             )
         return Solution(kind, tree=tree)
     extra = sorted(set(raw) - {"kind", "message"})
     message = raw.get("message")
     if extra:
         raise at.error(
-            f"solution.{extra[0]}", f"field 'solution' of kind manual has unknown field(s) {extra}"
+            f"solution.{extra[0]}",
+            f"field 'solution' of kind manual has unknown field(s) {_names(extra)}",
         )
     if not _is_text(message):
         raise at.error("solution.message", "field 'solution.message' must be a non-empty string")
@@ -312,7 +326,9 @@ def _parse_severity(raw: Any, at: _Row) -> Severity:
         raise at.error("severity", "field 'severity' must be an object with 'kind' and 'level'")
     extra = sorted(set(raw) - {"kind", "level"})
     if extra:
-        raise at.error(f"severity.{extra[0]}", f"field 'severity' has unknown field(s) {extra}")
+        raise at.error(
+            f"severity.{extra[0]}", f"field 'severity' has unknown field(s) {_names(extra)}"
+        )
     return Severity(
         kind=_enum(SeverityKind, raw.get("kind"), at, "severity.kind"),
         level=_enum(SeverityLevel, raw.get("level"), at, "severity.level"),
@@ -325,7 +341,7 @@ def _enum(enum: type[_E], value: Any, at: _Row, field_name: str) -> _E:
     except ValueError:
         known = ", ".join(m.value for m in enum)
         raise at.error(
-            field_name, f"field '{field_name}': {value!r} is not one of {known}"
+            field_name, f"field '{field_name}': {quote(value)} is not one of {known}"
         ) from None
 
 
@@ -349,7 +365,7 @@ def patch_row(
         raise at.error(None, f"the change must be an object, got {type(patch).__name__}")
     extra = sorted(set(patch) - set(_ROW_KEYS))
     if extra:
-        raise at.error(extra[0], f"unknown field(s) {extra}")
+        raise at.error(extra[0], f"unknown field(s) {_names(extra)}")
     if "cause" in patch and patch["cause"] != cause:
         raise at.error(
             "cause", "field 'cause' cannot be changed here: replace the table to rename a cause"
