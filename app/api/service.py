@@ -137,7 +137,10 @@ class RunService:
         holds one, else the file of `settings.fmea_path`. Raises FmeaError when unusable."""
         with self._lock:
             if self._fmea is None:
-                self._fmea = self._stored_fmea() or load_run_fmea(self.settings.fmea_path)
+                stored = self._stored_fmea()  # a table of no rows is one too: not `or`
+                self._fmea = (
+                    stored if stored is not None else load_run_fmea(self.settings.fmea_path)
+                )
             return self._fmea
 
     def _stored_fmea(self) -> FmeaTable | None:

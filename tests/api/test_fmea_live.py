@@ -194,3 +194,7 @@ def test_edits_are_kept_in_the_run_history_not_in_fmea_json(serve, settings_for_
     with serve(settings) as base, httpx.Client(base_url=base, timeout=30) as client:
         row = next(r for r in client.get("/api/fmea").json() if r["cause"] == "shear_cliff")
         assert row["solution"]["kind"] == "bt"
+        # A table of no rows is an edit too (every detection is then no_fmea_row).
+        assert client.put("/api/fmea", json=[]).json() == []
+    with serve(settings) as base, httpx.Client(base_url=base, timeout=30) as client:
+        assert client.get("/api/fmea").json() == []
