@@ -140,11 +140,12 @@ def test_errors_carry_the_row_the_cause_and_the_field():
         "solution.tree",
     )
     data = _bundled()
+    duplicate = len(data["rows"])
     data["rows"].append(copy.deepcopy(data["rows"][2]))
     with pytest.raises(FmeaError) as caught:
         FmeaTable.from_dict(data, known_trees=TREES)
     assert (caught.value.row, caught.value.cause, caught.value.field) == (
-        8,
+        duplicate,
         "wheels_off_ground",
         "cause",
     )
