@@ -110,5 +110,12 @@ def main(args: argparse.Namespace) -> int:
             f"reason {result.failure_reason}  sim {result.sim_time_s:.1f} s  "
             f"wall {result.wall_time_s:.1f} s  coverage {result.coverage:.1%} "
             f"({result.cleaned_cells}/{result.reachable_cells})"
+            + (
+                f", {result.cleanable_coverage:.1%} of the cleanable cells "
+                f"({len(result.not_cleanable_cells)} reported not cleanable: "
+                f"blocked {[list(c) for c in result.blocked_cells]})"
+                if result.not_cleanable_cells
+                else ""
+            )
         )
     return EXIT_OK if result.success else EXIT_FAILED

@@ -49,6 +49,8 @@ def snapshot_of(record: RunRecord) -> s.RunSnapshot:
         coverage=snap.coverage,
         cleaned_cells=snap.cleaned_cells,
         reachable_cells=snap.reachable_cells,
+        blocked_cells=list(snap.blocked),
+        cleanable_coverage=snap.cleanable_coverage,
         pose=s.Pose(x=x, y=y, yaw=yaw, cell=grid.world_to_cell(x, y), tilt=snap.tilt),
         speed=record.speed,
         real_time_factor=snap.real_time_factor,

@@ -205,6 +205,10 @@ class RunSnapshot(BaseModel):
     """Cleaned fraction of the reachable cells, 0..1."""
     cleaned_cells: int
     reachable_cells: int
+    blocked_cells: list[CellModel] = []
+    """Cells the pipeline sensed as blocked (something there it cannot pass); not cleanable."""
+    cleanable_coverage: float = 1.0
+    """Cleaned fraction of the reachable cells less the blocked ones and those they cut off."""
     pose: Pose
     speed: float | Literal["max"]
     real_time_factor: float

@@ -157,6 +157,8 @@ class Run:
         """The pipeline's responses (`ResponseRecord.to_dict()`), replaced as a whole when they
         change, so readers on other threads always see a consistent list."""
         self.interventions: list[dict[str, Any]] = []
+        self._blocked_seen: frozenset[Cell] = frozenset()
+        self._not_cleanable: set[Cell] = set()
         """Interventions raised (`Intervention.to_dict()`), replaced as a whole."""
         self.detections: list[dict[str, Any]] = []
         """Detections with how they were handled, replaced as a whole."""
@@ -596,11 +598,21 @@ class Run:
     def not_cleanable_cells(self) -> set[Cell]:
         """The blocked cells and the reachable cells they cut off from the dock: the floor the
         pipeline reports it could not clean, and why (it sensed something there)."""
-        blocked = self.blocked_cells()
-        if not blocked:
-            return set()
-        left = without_cells(self.grid, blocked).reachable
-        return set(self.grid.reachable_cells()) - {(int(r), int(c)) for r, c in np.argwhere(left)}
+        blocked = frozenset(self.blocked_cells())
+        if blocked != self._blocked_seen:
+            left = without_cells(self.grid, blocked).reachable
+            self._blocked_seen = blocked
+            self._not_cleanable = set(self.grid.reachable_cells()) - {
+                (int(r), int(c)) for r, c in np.argwhere(left)
+            }
+        return set(self._not_cleanable)
+
+    @property
+    def cleanable_coverage(self) -> float:
+        """Cleaned share of the reachable cells the pipeline did not report not cleanable."""
+        not_cleanable = self.not_cleanable_cells()
+        cleanable = self.grid.reachable_count - len(not_cleanable)
+        return len(self.cleaned - not_cleanable) / cleanable if cleanable > 0 else 1.0
 
     def result(self) -> RunResult:
         not_cleanable = self.not_cleanable_cells()
@@ -617,11 +629,7 @@ class Run:
             reachable_cells=self.grid.reachable_count,
             blocked_cells=self.blocked_cells(),
             not_cleanable_cells=sorted(not_cleanable),
-            cleanable_coverage=(
-                len(self.cleaned - not_cleanable) / (self.grid.reachable_count - len(not_cleanable))
-                if self.grid.reachable_count > len(not_cleanable)
-                else 1.0
-            ),
+            cleanable_coverage=self.cleanable_coverage,
             recoveries=list(self.recoveries),
             interventions=list(self.interventions),
             detections=list(self.detections),

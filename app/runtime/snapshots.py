@@ -87,6 +87,8 @@ class SnapshotBuilder:
             interventions=self._interventions(),
             recoveries=self._recoveries(),
             real_time_factor=run.real_time_factor,
+            blocked=tuple(run.blocked_cells()),
+            cleanable_coverage=run.cleanable_coverage,
         )
 
     def _nodes(self) -> tuple[TreeNodeState, ...]:

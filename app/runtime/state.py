@@ -126,6 +126,10 @@ class RunSnapshot:
     recoveries: tuple[RecoveryState, ...] = ()
     real_time_factor: float = 0.0
     """Sim seconds per wall second over the last half second of stepping."""
+    blocked: tuple[Cell, ...] = ()
+    """Cells the pipeline sensed as blocked (its recoveries marked them in its map)."""
+    cleanable_coverage: float = 1.0
+    """Cleaned share of the cells left cleanable (`coverage` less the blocked and cut off)."""
 
     @property
     def pending_interventions(self) -> tuple[InterventionState, ...]:

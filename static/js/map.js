@@ -9,6 +9,8 @@ const COLOURS = {
   route: "#2563eb", robot: "#0f172a", heading: "#facc15", dock: "#15803d", halo: "#f8fafc",
   // An anomaly whose kind /api/anomaly-kinds does not list (yet): still drawn, in magenta.
   unknownAnomaly: "#c026d3",
+  // A cell the pipeline sensed as blocked and took out of its own map.
+  blocked: "#b91c1c",
 };
 
 // overlay.under(paint, map) draws above the floor and cleaned cells, overlay.over(paint, map)
@@ -70,8 +72,24 @@ export function drawMap() {
     const colours = new Map(store.kinds.map((k) => [k.name, k.colour]));
     for (const a of snap.anomalies) drawAnomaly(ctx, a.cells, colours.get(a.type) ?? COLOURS.unknownAnomaly, px);
   }
+  if (snap) for (const cell of snap.blocked_cells || []) drawBlocked(ctx, cell, px);
   overlay.over(paint, map);
   if (snap) drawRobot(ctx, snap.pose, px);
+}
+
+// A cross over a cell the robot's own map now holds as blocked (reported as not cleanable).
+function drawBlocked(ctx, [r, c], px) {
+  const inset = Math.max(1, px / 6);
+  ctx.save();
+  ctx.strokeStyle = COLOURS.blocked;
+  ctx.lineWidth = Math.max(1.5, px / 6);
+  ctx.beginPath();
+  ctx.moveTo(c * px + inset, r * px + inset);
+  ctx.lineTo((c + 1) * px - inset, (r + 1) * px - inset);
+  ctx.moveTo((c + 1) * px - inset, r * px + inset);
+  ctx.lineTo(c * px + inset, (r + 1) * px - inset);
+  ctx.stroke();
+  ctx.restore();
 }
 
 function drawRoute(ctx, route, px) {

@@ -13,14 +13,22 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from app.geometry import ROBOT_RADIUS_M
 from app.maps import Cell, GridMap
 from app.pipeline.detection.base import Cause, Detection, Observation
+from app.pipeline.detection.floor import WallProximity
+from app.pipeline.robot_io import Pose2D
 
 PROGRESS_WINDOW_S = 10.0
 """Nav2's default `movement_time_allowance`."""
 REQUIRED_PROGRESS_M = 0.10
 """Nav2 requires 0.5 m; a vacuum's goals are single cells (0.35 m), so a tenth of a metre."""
+WALL_CONTACT_M = 0.02
+"""A point of the front half of the rim this close to a wall of the robot's map: the robot is
+pressed against a wall it knows (the follower arcing into one near a goal), which explains the
+stall; no cell of the map is to blame, so none is named."""
 PROBE_AHEAD_M = 0.05
 """The first probe point lies this far beyond the front of the body; the second half a cell
 further, for a robot standing near the back of its cell."""
@@ -51,6 +59,7 @@ class ProgressChecker:
     radius_m: float = ROBOT_RADIUS_M
     cause: Cause = field(default=Cause.NO_PROGRESS, init=False)
     _ref: _Reference | None = field(default=None, init=False, repr=False)
+    _walls: WallProximity | None = field(default=None, init=False, repr=False)
 
     def detect(self, obs: Observation) -> Detection | None:
         # An observation that does not say (one built by hand for another detector's test)
@@ -86,7 +95,7 @@ class ProgressChecker:
         """The floor cell ahead of the robot's front (the one it was trying to enter), or none
         when the probe meets a wall or leaves the map."""
         grid, pose = self.grid, obs.pose
-        if grid is None:
+        if grid is None or self._against_a_wall(pose):
             return ()
         near = self.radius_m + PROBE_AHEAD_M
         for ahead in (near, near + grid.cell_size / 2):
@@ -99,6 +108,16 @@ class ProgressChecker:
                 return (cell,)
             return ()
         return ()
+
+    def _against_a_wall(self, pose: Pose2D) -> bool:
+        assert self.grid is not None
+        if self._walls is None or self._walls.grid is not self.grid:
+            self._walls = WallProximity(self.grid, WALL_CONTACT_M)
+        angles = pose.yaw + np.radians(np.arange(-90, 91, 15))
+        rim = np.column_stack(
+            [pose.x + self.radius_m * np.cos(angles), pose.y + self.radius_m * np.sin(angles)]
+        )
+        return bool(self._walls.near(rim).any())
 
     def reset(self) -> None:
         self._ref = None
