@@ -5,7 +5,12 @@ replanning and without: a flip (at 30 s), door thresholds across every doorway, 
 across open floor on the route (bench/run.py's placement), and all three together. Prints
 success, coverage, docked, sim time, recoveries, interventions, the worst detection-to-response
 latency, and the overhead over the baseline in total and per recovery (the dissertation's
-Tables 6.2-6.4 measure the same: 14.33 s per doorway met without replanning).
+Tables 6.2-6.4 measure the same: 14.33 s per doorway met without replanning). Then the latency
+distribution per detection mode: p50 / p95 / max, in control ticks and seconds, from each
+detection's tick to the start of its response (queue wait included), separately for detections
+that arrived while the controller was idle and while it was busy (a recovery running or a
+person asked). Responses that are not a detection's first (a pre-empted recovery planned again,
+a repeat sweep) are left out of it.
 
     python bench/recovery.py [--json] [--maps NAME ...] [--cases NAME ...] [--jobs N]
                              [--detection oracle|detectors|both]
@@ -14,15 +19,20 @@ Tables 6.2-6.4 measure the same: 14.33 s per doorway met without replanning).
 when the route is about to meet them, the dissertation's fake detection), `detectors` (sensed:
 the floor-ranging array, brush load and wheel drop), or `both`. Each mode has its own `none`
 baseline. --json makes the last stdout line {"results": [{"map", "case", "detection",
-"replan", "success", ..., "overhead_s", "overhead_per_recovery_s"}, ...]}.
+"replan", "success", ..., "overhead_s", "overhead_per_recovery_s", "latencies"}, ...],
+"latency": {mode: {"idle" | "busy": {"n", "p50_ticks", "p95_ticks", "max_ticks", "p50_s",
+"p95_s", "max_s"}}}}; each row's "latencies" lists its responses ({"trigger", "arrived_while",
+"ticks", "s", "queue_wait_ticks"}).
 Targets: every run success with coverage 1.0, docked; with replanning the doorway and
-cable runs take less sim time than without.
+cable runs take less sim time than without; latency p95 <= 1 control tick when idle, the queue
+wait reported as measured when busy.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -32,8 +42,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from app.eval.placement import open_floor_cable  # noqa: E402
 from app.maps import bundled_map_names, find_doorways, load_map  # noqa: E402
+from app.pipeline.behaviour.executor import CONTROL_HZ  # noqa: E402
 from app.runtime import Run  # noqa: E402
 from app.scenario import Scenario  # noqa: E402
+
+TICK_S = 1.0 / CONTROL_HZ
+"""One control tick."""
 
 CASES = ("none", "flip", "doorways", "cable", "all")
 """`none` is the baseline (no anomaly, pipeline on, run once per map): the other cases' overhead
@@ -87,7 +101,52 @@ def bench_one(job: tuple[str, str, str, bool]) -> dict:
         "interventions": len(result["interventions"]),
         "detections": len(result["detections"]),
         "max_latency_ticks": max((r["latency_ticks"] for r in recoveries), default=None),
+        "latencies": [
+            {
+                "trigger": r["trigger"],
+                "arrived_while": r["arrived_while"],
+                "ticks": r["latency_ticks"],
+                "s": r["latency_s"],
+                "queue_wait_ticks": r["queue_wait_ticks"],
+            }
+            for r in recoveries
+        ],
     }
+
+
+def percentile(values: list[float], q: float) -> float:
+    """Nearest-rank percentile (no interpolation: a tick count stays a tick count)."""
+    ordered = sorted(values)
+    return ordered[max(0, min(len(ordered) - 1, math.ceil(q / 100 * len(ordered)) - 1))]
+
+
+def latency_distribution(rows: list[dict]) -> dict[str, dict[str, dict | None]]:
+    """Per detection mode, for detections that arrived while the controller was idle and while
+    it was busy: p50 / p95 / max of their first response's latency (None: no such detection)."""
+    out: dict[str, dict[str, dict | None]] = {}
+    for mode in dict.fromkeys(r["detection"] for r in rows):
+        groups: dict[str, list[dict]] = {"idle": [], "busy": []}
+        for row in rows:
+            if row["detection"] != mode:
+                continue
+            for lat in row["latencies"]:
+                if lat["trigger"] == "detection":
+                    groups["idle" if lat["arrived_while"] == "idle" else "busy"].append(lat)
+        out[mode] = {}
+        for group, items in groups.items():
+            if not items:
+                out[mode][group] = None
+                continue
+            ticks = [x["ticks"] for x in items]
+            secs = [x["s"] for x in items]
+            out[mode][group] = {
+                "n": len(items),
+                **{f"{k}_ticks": percentile(ticks, q) for k, q in (("p50", 50), ("p95", 95))},
+                "max_ticks": max(ticks),
+                **{f"{k}_s": round(percentile(secs, q), 3) for k, q in (("p50", 50), ("p95", 95))},
+                "max_s": round(max(secs), 3),
+            }
+    return out
 
 
 def main() -> int:
@@ -150,8 +209,21 @@ def main() -> int:
                 f"{name} {case} ({mode}): replan {row['sim_time_s']:.1f} s vs no replan "
                 f"{other['sim_time_s']:.1f} s -> {'faster' if faster else 'NOT faster'}{per}"
             )
+    latency = latency_distribution(rows)
+    print(
+        "latency, detection tick to response start, queue wait included "
+        f"(control ticks of {TICK_S * 1000:.0f} ms; first responses only)"
+    )
+    print(f"{'det':9s} {'arrived':7s} {'n':>4s} {'p50':>12s} {'p95':>12s} {'max':>14s}")
+    for mode, groups in latency.items():
+        for group, d in groups.items():
+            if d is None:
+                print(f"{mode:9s} {group:7s} {0:4d} {'-':>12s} {'-':>12s} {'-':>14s}")
+                continue
+            cols = [f"{d[f'{k}_ticks']} ({d[f'{k}_s']:.2f} s)" for k in ("p50", "p95", "max")]
+            print(f"{mode:9s} {group:7s} {d['n']:4d} {cols[0]:>12s} {cols[1]:>12s} {cols[2]:>14s}")
     if args.json:
-        print(json.dumps({"results": rows}))
+        print(json.dumps({"results": rows, "latency": latency}))
     return 0
 
 

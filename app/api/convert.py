@@ -42,6 +42,11 @@ def intervention(item: InterventionState) -> s.InterventionInfo:
         since_wall=item.raised_wall,
         acknowledged=item.acknowledged,
         acknowledged_at=item.acked_at,
+        severity=(
+            s.FmeaSeverity(kind=item.severity.kind.value, level=item.severity.level.value)
+            if item.severity is not None
+            else None
+        ),
     )
 
 

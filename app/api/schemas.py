@@ -161,6 +161,8 @@ class InterventionInfo(BaseModel):
     """Unix time the request was raised."""
     acknowledged: bool
     acknowledged_at: float | None = None
+    severity: FmeaSeverity | None = None
+    """The FMEA severity of its cause: the pending list is ordered by it, most severe first."""
 
 
 class RecoveryInfo(BaseModel):

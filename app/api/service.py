@@ -444,8 +444,10 @@ class RunService:
         return s.DetectionAccepted(cause=request.cause, cells=cells, sim_time=snap.sim_time)
 
     def interventions(self) -> list[s.InterventionInfo]:
-        record = self._require()
-        return [convert.intervention(i) for i in record.run.snapshot.interventions]
+        snap = self._require().run.snapshot
+        # The open requests first, most urgent first, then the acknowledged ones as raised.
+        done = [i for i in snap.interventions if i.acknowledged]
+        return [convert.intervention(i) for i in (*snap.pending_interventions, *done)]
 
     def acknowledge(self, intervention_id: str) -> s.InterventionInfo:
         record = self._require()

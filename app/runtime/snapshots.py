@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from app.anomalies import ANOMALY_KINDS
 from app.maps import Cell
+from app.pipeline.recovery.fmea import Severity, SeverityKind, SeverityLevel
 from app.runtime.state import (
     AnomalyState,
     InterventionState,
@@ -153,7 +154,14 @@ class SnapshotBuilder:
             raised_wall=self._first_seen[key],
             acked_at=item.get("acked_at"),
             response_id=item.get("response_id"),
+            severity=_severity(item.get("severity")),
         )
+
+
+def _severity(item: dict[str, str] | None) -> Severity | None:
+    if not item:
+        return None
+    return Severity(SeverityKind(item["kind"]), SeverityLevel(item["level"]))
 
 
 def _recovery(item: dict[str, Any]) -> RecoveryState:

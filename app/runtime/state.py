@@ -14,6 +14,8 @@ from typing import Any
 
 from app.anomalies import Drawing
 from app.maps import Cell
+from app.pipeline.recovery.fmea import Severity
+from app.pipeline.recovery.records import urgency_key
 from app.runtime.referee import FailureReason
 
 
@@ -75,6 +77,8 @@ class InterventionState:
     """Wall (Unix) time the run first published it."""
     acked_at: float | None = None
     response_id: int | None = None
+    severity: Severity | None = None
+    """The FMEA severity of its cause."""
 
     @property
     def acknowledged(self) -> bool:
@@ -129,7 +133,10 @@ class RunSnapshot:
 
     @property
     def pending_interventions(self) -> tuple[InterventionState, ...]:
-        return tuple(i for i in self.interventions if not i.acknowledged)
+        """Every request not acknowledged yet, most urgent first (the FMEA level, permanent
+        before transient, then the oldest): the dashboard's banner shows the first."""
+        pending = (i for i in self.interventions if not i.acknowledged)
+        return tuple(sorted(pending, key=lambda i: urgency_key(i.severity, i.raised_at, i.id)))
 
 
 @dataclass

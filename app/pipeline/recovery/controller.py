@@ -62,6 +62,11 @@ from app.pipeline.recovery.records import (
 from app.pipeline.recovery.responders import Responder, ResponseContext, ResponseError
 from app.pipeline.recovery.responders.manual import TREE as AWAIT_TREE
 
+
+def _urgency(intervention: Intervention) -> tuple[int, int, float, int]:
+    return intervention.urgency
+
+
 MAX_SWEEPS = 2
 """Sweeps of one cable before a person is asked: the first, and one more when the check by
 sensing still sees the cable on the lane."""
@@ -158,7 +163,12 @@ class RecoveryController:
         self.interventions: list[Intervention] = []
         self.detections: list[dict[str, Any]] = []
         self._current: ResponseRecord | None = None
-        self._pending: Intervention | None = None
+        self._open: list[Intervention] = []
+        """Interventions raised and not yet resumed from (acknowledged or not)."""
+        self._queued_tick: dict[int, int] = {}
+        """id(detection) -> the tick it last entered the queue."""
+        self._pre_empted: set[int] = set()
+        """id(detection) of detections queued again after their response was aborted."""
         self._sim_time = 0.0
         self._queue = DetectionQueue()
         self._detection_entries: dict[int, dict[str, Any]] = {}
@@ -174,8 +184,19 @@ class RecoveryController:
         return "" if self.state is ResponderState.IDLE else self.state.value
 
     @property
+    def pending_interventions(self) -> tuple[Intervention, ...]:
+        """Every request not acknowledged yet, most urgent first (FMEA level, permanent before
+        transient, then the oldest)."""
+        return tuple(sorted((i for i in self._open if not i.acknowledged), key=_urgency))
+
+    @property
     def pending_intervention(self) -> Intervention | None:
-        return self._pending
+        """The most urgent unacknowledged request; once all are acknowledged, the most urgent
+        one the robot is still held for (until it is upright); None when nothing is open."""
+        pending = self.pending_interventions
+        if pending:
+            return pending[0]
+        return min(self._open, key=_urgency, default=None)
 
     @property
     def current_response(self) -> ResponseRecord | None:
@@ -210,6 +231,7 @@ class RecoveryController:
         """One control tick: act on this tick's detections, poll the running response, then,
         when idle, take the next queued detection whose time has come."""
         self._sim_time = obs.sim_time
+        arrived_while = self.state.value
         rows = {id(d): self.fmea.lookup(d.cause) for d in detections}
         chosen = self._choose(detections, rows)
         avoided = None
@@ -222,14 +244,16 @@ class RecoveryController:
                 handling = "responding"
             elif d is avoided:
                 handling = "keep_clear"
-            elif same_anomaly(d, self._current.detection if self._current else None):
-                handling = "merged"  # seen again while its own recovery runs
+            elif self._being_answered(d):
+                handling = "merged"  # seen again while its own recovery or request is open
             elif self._queue.holds(d):
                 handling = "merged"  # already waiting
             else:
                 self._queue.add(d)
                 handling = "queued"
-            self._record_detection(d, handling)
+            self._record_detection(d, handling, arrived_while)
+            if handling == "queued":
+                self._queued_tick[id(d)] = obs.tick
             self.memory.remember(d)
         if avoided is not None:
             self._avoid(avoided)
@@ -264,6 +288,21 @@ class RecoveryController:
         self._mark(pick, "handling", "responding")
         self._respond(pick, row, obs)
 
+    def _being_answered(self, detection: Detection) -> bool:
+        """Whether the running response, or an open unacknowledged request, is about the same
+        anomaly."""
+        if self._current is not None and same_anomaly(detection, self._current.detection):
+            return True
+        return any(
+            record is not None and same_anomaly(detection, record.detection)
+            for i in self._open
+            if not i.acknowledged
+            for record in (self._record_of(i),)
+        )
+
+    def _record_of(self, intervention: Intervention) -> ResponseRecord | None:
+        return next((r for r in self.responses if r.id == intervention.response_id), None)
+
     def _mark(self, detection: Detection, key: str, value: Any) -> None:
         entry = self._detection_entries.get(id(detection))
         if entry is not None:
@@ -292,25 +331,28 @@ class RecoveryController:
         self, detections: Sequence[Detection], rows: Mapping[int, FmeaRow | None]
     ) -> Detection | None:
         """The detection to act on now: the most severe answered one (first on ties). While
-        busy, only a MANUAL-solution cause is acted on, and in awaiting only when the pending
-        intervention has already been acknowledged (the person is not there any more)."""
+        busy, only a MANUAL-solution cause is acted on: it pre-empts a running recovery, and
+        while a person is already asked for something else it raises its own request beside
+        the open ones (one of the same anomaly as an open request is merged into it)."""
         answered = [(d, row) for d in detections if (row := rows[id(d)]) is not None]
         if self.state is not ResponderState.IDLE:
             answered = [(d, row) for d, row in answered if row.solution.kind is SolutionKind.MANUAL]
-            if self.state is ResponderState.AWAITING_INTERVENTION and not (
-                self._pending is not None and self._pending.acknowledged
-            ):
-                return None
+            if self.state is ResponderState.AWAITING_INTERVENTION:
+                answered = [(d, row) for d, row in answered if not self._being_answered(d)]
         if not answered:
             return None
         found = [d for d, _ in answered]
         return max(answered, key=lambda pair: priority(pair[0], pair[1], found)[:2])[0]
 
-    def _record_detection(self, d: Detection, handling: str) -> None:
+    def _record_detection(self, d: Detection, handling: str, arrived_while: str) -> None:
         entry = d.to_dict()
         entry["handling"] = handling
+        entry["arrived_while"] = arrived_while
         self.detections.append(entry)
         self._detection_entries[id(d)] = entry
+        # A new object may reuse the id of one that is gone.
+        self._queued_tick.pop(id(d), None)
+        self._pre_empted.discard(id(d))
         self._emit(
             DetectionEvent,
             cause=d.cause.value,
@@ -336,19 +378,26 @@ class RecoveryController:
             severity_kind=row.severity.kind.value,
             severity_level=row.severity.level.value,
         )
-        if self._current is not None:
+        if self._current is not None and self.state is ResponderState.RECOVERING:
             aborted = self._current
             self._finish(ResponseOutcome.ABORTED)
             if aborted.row.solution.kind is SolutionKind.BT and aborted.detection is not detection:
                 # Pre-empted (a flip): planned again from the robot's new state once it is due.
                 self._queue.add(aborted.detection, first=True)
                 self._mark(aborted.detection, "requeued_at", obs.sim_time)
+                self._queued_tick[id(aborted.detection)] = obs.tick
+                self._pre_empted.add(id(aborted.detection))
+        # Awaiting: a manual response held for an open request stays open beside this one.
+        self._current = None
         # Detections of the same anomaly waiting in the queue are answered by this response.
         for waiting in self._queue.take_same(detection):
             self._mark(waiting, "handling", "merged")
-        if self._pending is not None and self._pending.acknowledged:
-            self._pending = None
         self.executor.enter_error_state(detection.cause.value)
+        entry = self._detection_entries.get(id(detection), {})
+        trigger = "sweep_check" if attempt > 1 else "detection"
+        if id(detection) in self._pre_empted:
+            self._pre_empted.discard(id(detection))
+            trigger = "pre_empted"
         record = ResponseRecord(
             id=len(self.responses) + 1,
             detection=detection,
@@ -356,6 +405,9 @@ class RecoveryController:
             tree=solution.name if solution.kind is SolutionKind.BT else AWAIT_TREE,
             started_at=obs.sim_time,
             started_tick=obs.tick,
+            arrived_while=str(entry.get("arrived_while", ResponderState.IDLE.value)),
+            queued_tick=self._queued_tick.pop(id(detection), None),
+            trigger=trigger,
         )
         self.responses.append(record)
         self._current = record
@@ -502,30 +554,33 @@ class RecoveryController:
             robot_cell=obs.cell,
             anomaly_id=record.detection.anomaly_id,
         )
-        self._record_detection(again, "responding")
+        self._record_detection(again, "responding", self.state.value)
         self.memory.remember(again)
         self._respond(again, record.row, obs, attempt=attempt + 1)
         return False
 
     def _poll_intervention(self, obs: Observation) -> None:
-        pending = self._pending
-        if pending is None:
+        """Hold the robot until every open request is acknowledged and it is upright; each is
+        acknowledged on its own (by a person, or `auto_ack_s` after it was raised)."""
+        if not self._open:
             self.state = ResponderState.IDLE
             self.executor.end_error_state(replan=self.replan)
             return
-        if (
-            not pending.acknowledged
-            and self.auto_ack_s is not None
-            and obs.sim_time - pending.raised_at >= self.auto_ack_s - 1e-9
-        ):
-            self.acknowledge(pending.id, by="auto")
-        if pending.acknowledged and self._upright(obs):
-            pending.resumed_at = obs.sim_time
-            self._pending = None
-            if self._current is not None:
-                self._finish(ResponseOutcome.SUCCEEDED)
-            self.state = ResponderState.IDLE
-            self.executor.end_error_state(replan=self.replan)
+        if self.auto_ack_s is not None:
+            for pending in self.pending_interventions:
+                if obs.sim_time - pending.raised_at >= self.auto_ack_s - 1e-9:
+                    self.acknowledge(pending.id, by="auto")
+        if any(not i.acknowledged for i in self._open) or not self._upright(obs):
+            return
+        for intervention in sorted(self._open, key=lambda i: i.id):
+            intervention.resumed_at = obs.sim_time
+            record = self._record_of(intervention)
+            if record is not None and record.outcome is ResponseOutcome.RUNNING:
+                self._finish(ResponseOutcome.SUCCEEDED, record)  # a manual solution: done
+        self._open = []
+        self._current = None
+        self.state = ResponderState.IDLE
+        self.executor.end_error_state(replan=self.replan)
 
     def _upright(self, obs: Observation) -> bool:
         return tilt_from_quat(obs.imu.quat) <= self.tilt_limit and any(obs.contacts.wheels_on_floor)
@@ -535,18 +590,26 @@ class RecoveryController:
     def acknowledge(
         self, intervention_id: int | None = None, *, by: str = "person"
     ) -> Intervention:
-        """Acknowledge the pending intervention (the person has helped).
+        """Acknowledge one pending intervention (the person has helped): `intervention_id`, or
+        None for the most urgent one. The others stay pending.
 
-        Coverage resumes on the next tick on which the robot is upright. Raises
-        InterventionError when nothing is pending or the id is not the pending one.
+        Coverage resumes on the first tick on which every open request is acknowledged and the
+        robot is upright. Raises InterventionError when nothing is pending or the id is not a
+        pending one.
         """
-        pending = self._pending
-        if pending is None or pending.acknowledged:
+        waiting = self.pending_interventions
+        if not waiting:
             raise InterventionError("no intervention is waiting for an acknowledgement")
-        if intervention_id is not None and intervention_id != pending.id:
-            raise InterventionError(
-                f"intervention {intervention_id} is not pending (pending: {pending.id})"
-            )
+        if intervention_id is None:
+            pending = waiting[0]
+        else:
+            found = next((i for i in waiting if i.id == intervention_id), None)
+            if found is None:
+                raise InterventionError(
+                    f"intervention {intervention_id} is not pending "
+                    f"(pending: {', '.join(str(i.id) for i in waiting)})"
+                )
+            pending = found
         pending.acked_at = self._sim_time
         pending.acked_by = by
         self._settle(pending)
@@ -561,12 +624,15 @@ class RecoveryController:
         return pending
 
     def _settle(self, intervention: Intervention) -> None:
-        record = next((r for r in self.responses if r.id == intervention.response_id), None)
+        record = self._record_of(intervention)
         if record is None or record.detection.cause not in self.settled_by_person:
             return
         entry = self.memory.match(record.detection)
         if entry is not None:
             self.memory.forget(entry)
+        # The person took it away: nothing waiting about it is left to answer.
+        for waiting in self._queue.take_same(record.detection):
+            self._mark(waiting, "handling", "merged")
         self._resolve(record)
 
     def _resolve(self, record: ResponseRecord) -> None:
@@ -586,10 +652,11 @@ class RecoveryController:
             message=message,
             raised_at=self._sim_time,
             response_id=record.id,
+            severity=record.row.severity,
         )
         record.intervention_id = intervention.id
         self.interventions.append(intervention)
-        self._pending = intervention
+        self._open.append(intervention)
         self.state = ResponderState.AWAITING_INTERVENTION
         self._emit(
             InterventionRaisedEvent,
@@ -606,13 +673,15 @@ class RecoveryController:
         self._hold_still()
         self._raise(message, record)
 
-    def _finish(self, outcome: ResponseOutcome) -> None:
-        record = self._current
+    def _finish(self, outcome: ResponseOutcome, record: ResponseRecord | None = None) -> None:
+        """End `record` (default: the current response) with `outcome`."""
+        record = record if record is not None else self._current
         if record is None:
             return
         record.outcome = outcome
         record.finished_at = self._sim_time
-        self._current = None
+        if record is self._current:
+            self._current = None
         self._emit(
             RecoveryFinishedEvent,
             response_id=record.id,

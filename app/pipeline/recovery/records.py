@@ -14,7 +14,7 @@ from typing import Any
 
 from app.maps import Cell
 from app.pipeline.detection.base import Detection
-from app.pipeline.recovery.fmea import FmeaRow
+from app.pipeline.recovery.fmea import FmeaRow, Severity, SeverityKind
 
 
 class ResponseOutcome(StrEnum):
@@ -55,10 +55,30 @@ class ResponseRecord:
     outcome: ResponseOutcome = ResponseOutcome.RUNNING
     finished_at: float | None = None
     intervention_id: int | None = None
+    arrived_while: str = "idle"
+    """The controller's state on the tick its detection arrived: "idle", or busy
+    ("recovering", "awaiting_intervention")."""
+    queued_tick: int | None = None
+    """The tick its detection last entered the queue; None when it was answered on arrival."""
+    trigger: str = "detection"
+    """What started it: "detection" (a detector's or an injected one), "pre_empted" (planned
+    again after a more urgent detection aborted its first response) or "sweep_check" (one more
+    sweep of a cable the outcome check still saw)."""
 
     @property
     def latency_ticks(self) -> int:
+        """Control ticks from the detection's own tick to the start of this response: queue
+        wait included."""
         return self.started_tick - self.detection.tick
+
+    @property
+    def latency_s(self) -> float:
+        return self.started_at - self.detection.sim_time
+
+    @property
+    def queue_wait_ticks(self) -> int:
+        """Of `latency_ticks`, the ticks spent in the queue (since it last entered it)."""
+        return 0 if self.queued_tick is None else self.started_tick - self.queued_tick
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -71,6 +91,10 @@ class ResponseRecord:
             "started_at": self.started_at,
             "finished_at": self.finished_at,
             "latency_ticks": self.latency_ticks,
+            "latency_s": round(self.latency_s, 6),
+            "queue_wait_ticks": self.queue_wait_ticks,
+            "arrived_while": self.arrived_while,
+            "trigger": self.trigger,
             "outcome": self.outcome.value,
             "instructions": self.instructions,
             "traversed_cells": [list(c) for c in self.traversed_cells],
@@ -91,10 +115,17 @@ class Intervention:
     acked_at: float | None = None
     acked_by: str | None = None
     resumed_at: float | None = None
+    severity: Severity | None = None
+    """The FMEA severity of the cause it is about (orders the pending list)."""
 
     @property
     def acknowledged(self) -> bool:
         return self.acked_at is not None
+
+    @property
+    def urgency(self) -> tuple[int, int, float, int]:
+        """Sort key of the pending list, most urgent first."""
+        return urgency_key(self.severity, self.raised_at, self.id)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -106,7 +137,24 @@ class Intervention:
             "acked_by": self.acked_by,
             "resumed_at": self.resumed_at,
             "response_id": self.response_id,
+            "severity": self.severity.to_dict() if self.severity is not None else None,
         }
+
+
+def urgency_key(
+    severity: Severity | None, raised_at: float, ident: int
+) -> tuple[int, int, float, int]:
+    """Pending interventions, most urgent first: the FMEA level (error, warning, info), a
+    permanent cause before a transient one of the same level, then the oldest. An intervention
+    without a severity comes last."""
+    if severity is None:
+        return (1, 1, raised_at, ident)
+    return (
+        -severity.level.rank,
+        0 if severity.kind is SeverityKind.PERMANENT else 1,
+        raised_at,
+        ident,
+    )
 
 
 class InterventionError(ValueError):
