@@ -264,6 +264,33 @@ def test_detection_injection(client):
     assert accepted.json()["cause"] == "cable" and len(accepted.json()["cells"]) == 1
 
 
+def test_two_open_requests_are_listed_most_severe_first_and_acknowledged_one_by_one(client):
+    client.post("/api/runs", json={"speed": "max"})
+    wait_for(client, lambda s: s["cleaned_cells"] >= 3)
+    # A cause without a responder asks for help (transient info); a flip then asks too.
+    detection = {"cause": "small_surface_change", "cells": [[3, 3]]}
+    assert client.post("/api/runs/current/detections", json=detection).status_code == 202
+    wait_for(client, lambda s: s["pending_interventions"])
+    client.post("/api/runs/current/detections", json={"cause": "wheels_off_ground"})
+    snap = wait_for(client, lambda s: len(s["pending_interventions"]) == 2)
+    pending = snap["pending_interventions"]
+    assert [i["cause"] for i in pending] == ["wheels_off_ground", "small_surface_change"]
+    assert pending[0]["severity"] == {"kind": "permanent", "level": "error"}
+    listed = client.get("/api/runs/current/interventions").json()
+    assert [i["id"] for i in listed] == [i["id"] for i in pending]
+    assert client.post(f"/api/interventions/{pending[0]['id']}/ack").status_code == 200
+    snap = client.get("/api/runs/current").json()
+    assert [i["id"] for i in snap["pending_interventions"]] == [pending[1]["id"]]
+    assert snap["detail"] == "awaiting_intervention"
+    listed = client.get("/api/runs/current/interventions").json()
+    assert [(i["id"], i["acknowledged"]) for i in listed] == [
+        (pending[1]["id"], False),
+        (pending[0]["id"], True),
+    ]
+    assert client.post(f"/api/interventions/{pending[1]['id']}/ack").status_code == 200
+    wait_for(client, lambda s: s["state"] == "cleaning" and not s["pending_interventions"])
+
+
 def test_tree_lists_every_node_with_its_parent(client):
     client.post("/api/runs", json={"speed": 2})
     wait_for(client, lambda s: s["state"] == "cleaning" and s["active_tree"])

@@ -628,3 +628,116 @@ def test_a_cable_in_a_waiting_doorway_is_moved_first():
     ctl.tick(observe(1, cell=(2, 4)), [door, cable])
     assert ctl.responses[0].detection is cable
     assert ctl.queued == (door,)
+
+
+# -- several requests open at once, and latency ----------------------------------------------
+
+
+def test_a_flip_while_a_person_is_asked_for_help_raises_its_own_request():
+    acked = []
+    ctl, ex, bus = make(acked=acked.append)
+    ctl.tick(observe(1, cell=(3, 4)), [door_detection(1)])
+    ex.error_tree_status = Status.FAILURE
+    ctl.tick(observe(2))  # the door recovery failed: "please help" (transient warning)
+    (help_request,) = ctl.pending_interventions
+    ctl.tick(observe(3, tilt=2.5), [flip_detection(3)])
+    upright = next(i for i in ctl.interventions if i.message == "Place robot upright")
+    # Both open, the flip (permanent error) first although it is the newer.
+    assert ctl.pending_interventions == (upright, help_request)
+    assert ctl.pending_intervention is upright
+    assert [d["handling"] for d in ctl.detections] == ["responding", "responding"]
+    assert ctl.detections[1]["arrived_while"] == "awaiting_intervention"
+    ctl.acknowledge(upright.id)
+    assert acked == [upright] and not help_request.acknowledged
+    assert ctl.pending_interventions == (help_request,)
+    for tick in (4, 5):  # upright now, but the other request is still open
+        ctl.tick(observe(tick))
+        assert ctl.state is ResponderState.AWAITING_INTERVENTION
+    assert ctl.pending_interventions == (help_request,)
+    ctl.acknowledge()  # None: the most urgent one left
+    assert acked == [upright, help_request]
+    ctl.tick(observe(6))
+    assert ctl.state is ResponderState.IDLE and ex.calls[-1] == ("end", True)
+    assert upright.resumed_at == help_request.resumed_at == pytest.approx(0.3)
+    assert [r.outcome for r in ctl.responses] == [ResponseOutcome.FAILED, ResponseOutcome.SUCCEEDED]
+    raised = [e for e in bus.history() if e.kind == "intervention_raised"]
+    assert [e.intervention_id for e in raised] == [help_request.id, upright.id]
+
+
+def test_acknowledging_one_request_leaves_the_others_pending_until_each_is_acknowledged():
+    ctl, ex, _ = make(auto_ack_s=10.0)
+    cable = Detection(Cause.CABLE, (), {}, 0.0, tick=1)  # no cells: cannot be planned
+    ctl.tick(observe(1), [cable])
+    ctl.tick(observe(41, tilt=2.5), [flip_detection(41)])  # 2 s later
+    first, second = ctl.interventions
+    assert ctl.pending_interventions == (second, first)
+    with pytest.raises(InterventionError, match="not pending"):
+        ctl.acknowledge(first.id + 7)
+    ctl.tick(observe(201, tilt=2.5))  # 10 s after the first: only that one is acknowledged
+    assert first.acked_by == "auto" and not second.acknowledged
+    assert ctl.pending_interventions == (second,)
+    ctl.tick(observe(202))
+    assert ctl.state is ResponderState.AWAITING_INTERVENTION
+    ctl.tick(observe(241))  # 10 s after the second
+    assert second.acked_by == "auto"
+    assert ctl.state is ResponderState.IDLE
+    assert [i["severity"] for i in ctl.report()["interventions"]] == [
+        {"kind": "transient", "level": "warning"},
+        {"kind": "permanent", "level": "error"},
+    ]
+
+
+def test_a_second_flip_of_the_same_episode_joins_the_open_request():
+    ctl, ex, _ = make()
+    ctl.tick(observe(1, tilt=2.5), [flip_detection(1)])
+    ctl.tick(observe(2, tilt=2.5), [flip_detection(2)])
+    assert len(ctl.interventions) == 1
+    assert [d["handling"] for d in ctl.detections] == ["responding", "merged"]
+
+
+def test_pending_requests_are_ordered_by_level_then_permanence_then_age():
+    from app.pipeline.recovery.fmea import Severity, SeverityKind, SeverityLevel
+    from app.pipeline.recovery.records import Intervention
+
+    def request(ident, raised_at, kind, level):
+        severity = Severity(SeverityKind(kind), SeverityLevel(level))
+        return Intervention(ident, "x", "m", raised_at, severity=severity)
+
+    items = [
+        request(1, 0.0, "transient", "info"),
+        request(2, 1.0, "transient", "warning"),
+        request(3, 2.0, "permanent", "warning"),
+        request(4, 3.0, "transient", "error"),
+        request(5, 4.0, "permanent", "error"),
+        request(6, 5.0, "permanent", "error"),
+        Intervention(7, "x", "m", -1.0),
+    ]
+    assert [i.id for i in sorted(items, key=lambda i: i.urgency)] == [5, 6, 4, 3, 2, 1, 7]
+
+
+def test_each_recovery_reports_its_latency_queue_wait_and_what_it_arrived_during():
+    grid, ex, cable, bank, ctl = start_cable_recovery()
+    door = Detection(Cause.DOORWAY_BOUNDARY, ((6, 5), (7, 5)), {}, 0.1, tick=2, anomaly_id="d")
+    ctl.tick(observe(2, cell=(3, 4)), [door])
+    flip = Detection(Cause.WHEELS_OFF_GROUND, (), {}, 0.15, tick=3)
+    ctl.tick(observe(3, cell=(3, 4), tilt=2.0), [flip])  # pre-empts the cable sweep
+    ctl.acknowledge()
+    ctl.tick(Observation(**{**observe(5, cell=(3, 4)).__dict__, "planned_cells": ((4, 4),)}))
+    ex.error_tree_status = Status.SUCCESS
+    ctl.tick(observe(6, cell=(3, 4)))
+    ctl.tick(Observation(**{**observe(9, cell=(5, 5)).__dict__, "planned_cells": ((6, 5),)}))
+    records = {(r.detection.cause, r.trigger): r.to_dict() for r in ctl.responses}
+    first = records[(Cause.CABLE, "detection")]
+    assert (first["latency_ticks"], first["queue_wait_ticks"], first["arrived_while"]) == (
+        0,
+        0,
+        "idle",
+    )
+    upright = records[(Cause.WHEELS_OFF_GROUND, "detection")]
+    assert upright["latency_ticks"] == 0 and upright["arrived_while"] == "recovering"
+    again = records[(Cause.CABLE, "pre_empted")]
+    assert again["latency_ticks"] == 4 and again["queue_wait_ticks"] == 2
+    door_record = records[(Cause.DOORWAY_BOUNDARY, "detection")]
+    assert door_record["arrived_while"] == "recovering"
+    assert door_record["latency_ticks"] == door_record["queue_wait_ticks"] == 7
+    assert door_record["latency_s"] == pytest.approx(0.35)

@@ -241,6 +241,38 @@ def test_ack_and_inject_detection_commands(map_path):
     assert isinstance(bad.exception(timeout=1), ValueError)
 
 
+def test_two_requests_stay_pending_most_severe_first_until_each_is_acknowledged(map_path):
+    run = make_run(map_path, [], auto_ack_s=None)
+    for _ in range(40):
+        run.tick()
+    run.submit("inject_detection", "small_surface_change", [[3, 3]])  # no responder yet: help
+    run.tick()
+    run.tick()
+    (help_request,) = run.snapshot.pending_interventions
+    run.submit("inject_detection", "wheels_off_ground", None)
+    run.tick()
+    run.tick()
+    pending = run.snapshot.pending_interventions
+    assert [i.cause for i in pending] == ["wheels_off_ground", "small_surface_change"]
+    assert [(i.severity.kind.value, i.severity.level.value) for i in pending] == [
+        ("permanent", "error"),
+        ("transient", "info"),
+    ]
+    upright = pending[0]
+    acked = run.submit("ack", upright.id)
+    for _ in range(5):
+        run.tick()
+    assert acked.result(timeout=1)["id"] == upright.id
+    assert [i.id for i in run.snapshot.pending_interventions] == [help_request.id]
+    assert run.snapshot.detail == "awaiting_intervention"
+    run.submit("ack", None)
+    run.tick()
+    run.tick()
+    assert run.snapshot.pending_interventions == ()
+    assert run.snapshot.detail == "" and run.state is RunState.CLEANING
+    assert all(i["resumed_at"] is not None for i in run.interventions)
+
+
 def test_pipeline_off_has_no_pipeline_commands(map_path):
     run = Run(Scenario.from_dict({"map": map_path, "pipeline": False}))
     assert isinstance(run.submit("ack", 1).exception(timeout=1), KeyError)
