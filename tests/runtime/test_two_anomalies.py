@@ -1,0 +1,165 @@
+"""Two anomalies at once on custom_house, headless, oracle detection, the person standing in
+(`auto_ack_s`): every case must end docked at coverage 1.0, and the records must show what the
+arbitration did (which response waited, which was pre-empted and planned again).
+
+The anomalies lie near the dock, so the interesting part is over in the first minute of sim
+time; a whole run is still ~600 s of sim time. A flip lands during a recovery by a hook on the
+run's own tick loop (`add_anomaly`, the command the API uses), a set time after the recovery
+started, so the case does not depend on when the route gets there.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from app.anomalies import AnomalyEntry
+from app.pipeline.recovery.controller import ResponderState
+from app.runtime import Run
+from app.scenario import Scenario
+
+DOOR = [15, 11]
+"""The doorway between the dock's room and the middle room, (15, 11) and (16, 11): the route
+first reaches it ~50 s in."""
+
+CABLE = [[17, 7], [18, 7], [19, 7], [20, 7]]
+"""Across the route's first row, 3 cells east of the dock: met ~7 s in."""
+
+AUTO_ACK_S = 5.0
+
+Hook = Callable[[Run], bool]
+"""Called after every tick; returns True once it has acted (it is not called again)."""
+
+
+def run_case(anomalies: list[dict], hook: Hook | None = None) -> dict:
+    scenario = Scenario.from_dict(
+        {
+            "map": "custom_house",
+            "pipeline": True,
+            "detection": "oracle",
+            "auto_ack_s": AUTO_ACK_S,
+            "anomalies": anomalies,
+        }
+    )
+    run = Run(scenario)
+    while not run.finished:
+        run.tick()
+        if hook is not None and hook(run):
+            hook = None
+    assert hook is None, "the hook never acted"
+    return run.result().to_dict()
+
+
+def during(tree: str, after_s: float, action: Callable[[Run], None]) -> Hook:
+    """Act once a recovery running `tree` has run `after_s` sim seconds."""
+
+    def hook(run: Run) -> bool:
+        ctl = run.recovery
+        assert ctl is not None
+        current = ctl.current_response
+        if current is None or current.tree != tree or ctl.state is not ResponderState.RECOVERING:
+            return False
+        if run.sim.sim_time - current.started_at < after_s - 1e-9:
+            return False
+        action(run)
+        return True
+
+    return hook
+
+
+def knock_over(run: Run) -> None:
+    run.add_anomaly(AnomalyEntry.make("flip"))
+
+
+def assert_success(result: dict) -> None:
+    assert result["success"], (result["failure_reason"], result["missed_cells"])
+    assert result["state"] == "docked" and result["coverage"] == 1.0
+    # Nothing lost: every detection was answered, joined another's response or was avoided.
+    assert {d["handling"] for d in result["detections"]} <= {"responding", "merged", "keep_clear"}
+    assert all(i["acked_at"] is not None for i in result["interventions"])
+
+
+def records(result: dict, cause: str) -> list[dict]:
+    return [r for r in result["recoveries"] if r["cause"] == cause]
+
+
+def assert_flip_pre_empted(result: dict, cause: str) -> None:
+    """The flip's request came while a recovery of `cause` ran; that recovery was aborted, its
+    detection queued again, and a later recovery of the anomaly (planned again from that
+    detection, or from a fresh one it was merged into) succeeded once the robot was upright."""
+    (flip,) = records(result, "wheels_off_ground")
+    (request,) = [i for i in result["interventions"] if i["cause"] == "wheels_off_ground"]
+    assert request["message"] == "Place robot upright" and request["acked_by"] == "auto"
+    assert flip["arrived_while"] == "recovering" and flip["latency_ticks"] == 0
+    first, *rest = records(result, cause)
+    assert first["outcome"] == "aborted"
+    assert first["started_at"] < request["raised_at"] == first["finished_at"]
+    (requeued,) = [d for d in result["detections"] if "requeued_at" in d]
+    assert requeued["cause"] == cause and requeued["requeued_at"] == request["raised_at"]
+    again = rest[0]
+    assert again["started_at"] >= request["resumed_at"]
+    assert again["outcome"] == "succeeded"
+    if requeued["handling"] == "responding":
+        assert again["trigger"] == "pre_empted" and again["queue_wait_ticks"] > 0
+    else:  # the oracle saw it again as the route resumed: that detection was answered
+        assert requeued["handling"] == "merged"
+
+
+def test_a_cable_lying_through_a_thresholded_doorway_is_moved_before_the_crossing():
+    cable = {"type": "cable", "cells": [[15, 11], [15, 12], [15, 13]]}
+    result = run_case([{"type": "doorway", "cell": DOOR}, cable])
+    assert_success(result)
+    moves, crossings = records(result, "cable"), records(result, "doorway_boundary")
+    assert moves and crossings
+    assert moves[0]["started_at"] < crossings[0]["started_at"]
+    assert all(r["outcome"] == "succeeded" for r in moves + crossings)
+
+
+def test_a_flip_during_a_cable_recovery_pre_empts_it_and_the_cable_is_moved_afterwards():
+    result = run_case([{"type": "cable", "cells": CABLE}], during("move_cable", 3.0, knock_over))
+    assert_success(result)
+    assert_flip_pre_empted(result, "cable")
+
+
+def test_a_flip_during_a_doorway_crossing_pre_empts_it_and_the_door_is_crossed_afterwards():
+    hook = during("perpendicular_alignment_to_doorway", 1.5, knock_over)
+    result = run_case([{"type": "doorway", "cell": DOOR}], hook)
+    assert_success(result)
+    assert_flip_pre_empted(result, "doorway_boundary")
+
+
+def test_two_cables_met_in_one_sweep_are_each_moved():
+    # Side by side across the route's first row, one free cell between them: the first sweep
+    # works beside the second.
+    first = {"type": "cable", "cells": [[17, 6], [18, 6], [19, 6], [20, 6]]}
+    second = {"type": "cable", "cells": [[17, 8], [18, 8], [19, 8], [20, 8]]}
+    result = run_case([first, second])
+    assert_success(result)
+    answered = {
+        d["anomaly_id"]
+        for d in result["detections"]
+        if d["cause"] == "cable" and d["handling"] == "responding"
+    }
+    assert answered == {"cable:1", "cable:2"}
+    sweeps = records(result, "cable")
+    assert sweeps[0]["outcome"] == "succeeded"
+    # No two sweeps at once: each starts after the one before ended.
+    assert all(
+        a["finished_at"] <= b["started_at"] for a, b in zip(sweeps, sweeps[1:], strict=False)
+    )
+
+
+def test_a_detection_injected_during_a_recovery_waits_and_is_answered_when_due():
+    def inject(run: Run) -> None:
+        run.inject_detection("doorway_boundary", [[15, 11], [16, 11]])
+
+    result = run_case([{"type": "cable", "cells": CABLE}], during("move_cable", 2.0, inject))
+    assert_success(result)
+    (injected,) = [d for d in result["detections"] if d["source"] == "injected"]
+    assert injected["arrived_while"] == "recovering" and injected["handling"] == "responding"
+    (cable,) = [r for r in records(result, "cable") if r["trigger"] == "detection"][:1]
+    (door,) = records(result, "doorway_boundary")
+    assert cable["started_at"] < injected["sim_time"] < cable["finished_at"]
+    assert door["outcome"] == "succeeded" and door["started_at"] >= cable["finished_at"]
+    # Queued from its tick until the route came to the door: all of its latency is queue wait.
+    assert door["latency_ticks"] == door["queue_wait_ticks"] > 0
+    assert door["arrived_while"] == "recovering"
