@@ -474,10 +474,7 @@ class RecoveryController:
         """Cells of every other anomaly the pipeline remembers, for the responder's routes."""
         entry = self.memory.match(detection)
         cells = set(self.keep_clear_cells()) | set(self.memory.cells_except(entry))
-        # A moved anomaly on the detection's own cells stays a hazard: a pushed cable's end
-        # left in a doorway jammed the brush when the crossing took that lane (custom_house).
-        moved = {c for e in self.memory if e is not entry and e.moved for c in e.cells}
-        return frozenset((cells - set(detection.cells)) | moved)
+        return frozenset(cells - set(detection.cells))
 
     def _hold_still(self) -> None:
         # The await tree only keeps the robot stopped; without it the executor's error state

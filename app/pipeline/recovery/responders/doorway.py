@@ -104,10 +104,8 @@ def plan_crossing(
     out_cells: int = 2,
     min_clearance_m: float = 0.03,
     robot_radius_m: float = ROBOT_RADIUS_M,
-    hazards: frozenset[Cell] = frozenset(),
 ) -> DoorwayCrossing:
-    """Choose lane, side, approach and exit cells for crossing `doorway`. A lane whose door
-    cells hold another known anomaly (`hazards`) is taken only when no other lane is free.
+    """Choose lane, side, approach and exit cells for crossing `doorway`.
 
     Raises ResponseError when no lane has free floor on both sides.
     """
@@ -134,7 +132,6 @@ def plan_crossing(
         lane_cleaned = all(c in cleaned for c in doorway.cells if c[lateral] == lane)
         distance = abs(approach[0] - robot_cell[0]) + abs(approach[1] - robot_cell[1])
         key = (
-            any(c in hazards for c in doorway.cells if c[lateral] == lane),
             lane_cleaned,
             clearance < min_clearance_m,
             entering is None or entering[lateral] != lane,
@@ -251,7 +248,6 @@ class DoorwayResponder:
             cleaned=ctx.cleaned,
             entering=entering,
             out_cells=self.out_cells,
-            hazards=ctx.hazard_cells,
         )
         path = route(
             grid,
