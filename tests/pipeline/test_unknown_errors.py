@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from app.maps import GridMap, without_cells
 from app.pipeline.detection.base import Cause, Detection, Observation
 from app.pipeline.detection.progress import ProgressChecker
@@ -13,7 +15,7 @@ from app.pipeline.planning.route_planners import planners_avoiding
 from app.pipeline.recovery.fmea import Solution, SolutionKind
 from app.pipeline.recovery.memory import DetectionMemory
 from app.pipeline.recovery.responders import ResponseContext, RetreatResponder
-from app.pipeline.robot_io import Contacts, ImuReading, Pose2D
+from app.pipeline.robot_io import Contacts, ImuReading, LidarScan, Pose2D
 
 ROOM = "\n".join(["##########"] + ["#........#"] * 2 + ["#D.......#"] + ["#........#"] * 2)
 ROOM += "\n##########"
@@ -21,7 +23,18 @@ GRID = GridMap.from_text(ROOM, name="room")
 TICK = 0.05
 
 
-def observe(t: float, x: float, *, goal: bool | None = True, yaw: float = 0.0) -> Observation:
+def lidar(t: float, object_m: float | None) -> LidarScan:
+    """A scan that sees nothing but an object's face `object_m` ahead (within +-10 degrees)."""
+    angles = np.linspace(-math.pi, math.pi, 180, endpoint=False)
+    ranges = np.full(180, 8.0)
+    if object_m is not None:
+        ranges[np.abs(angles) <= math.radians(10)] = object_m
+    return LidarScan(angles=angles, ranges=ranges, max_range=8.0, sim_time=t)
+
+
+def observe(
+    t: float, x: float, *, goal: bool | None = True, yaw: float = 0.0, object_m: float | None = 0.2
+) -> Observation:
     y = GRID.cell_to_world(GRID.dock)[1]
     return Observation(
         tick=round(t / TICK),
@@ -31,6 +44,7 @@ def observe(t: float, x: float, *, goal: bool | None = True, yaw: float = 0.0) -
         contacts=Contacts(True, (True, True)),
         cell=GRID.world_to_cell(x, y),
         odometry=(t * 0.3, t * 0.3),
+        lidar=lidar(t, object_m),
         goal_active=goal,
     )
 
@@ -44,13 +58,13 @@ def watch(checker: ProgressChecker, seconds: float, x_of, **kwargs) -> list[Dete
     return found
 
 
-def test_no_progress_for_ten_seconds_with_a_goal_fires_and_names_the_cell_ahead():
+def test_no_progress_for_ten_seconds_with_a_goal_fires_and_names_the_object_s_cell():
     checker = ProgressChecker(GRID)
     x0 = GRID.cell_to_world((3, 3))[0]
     (found,) = watch(checker, 12.0, lambda t: x0 + 0.001 * t)
     assert found.cause is Cause.NO_PROGRESS
     assert found.sim_time == 10.0
-    assert found.cells == ((3, 4),)  # the cell its front presses into, east
+    assert found.cells == ((3, 4),)  # where the lidar sees a face the map does not have
     assert found.evidence["rule"] == "no_progress" and found.evidence["progress_m"] < 0.1
     assert found.evidence["wheel_travel_m"] > 2.5  # the wheels kept turning
 
@@ -68,11 +82,15 @@ def test_still_stuck_it_fires_again_one_window_later():
     assert [d.sim_time for d in found] == [10.0, 20.0]
 
 
-def test_the_probe_names_no_cell_when_the_robot_faces_a_wall():
+def test_no_cell_is_named_for_a_wall_the_map_has_or_when_nothing_is_seen():
     x = GRID.cell_to_world((3, 8))[0]
-    (found,) = watch(ProgressChecker(GRID), 10.0, lambda t: x)
+    wall = x + 0.5 * GRID.cell_size  # the east wall's face, as the lidar sees it
+    (found,) = watch(ProgressChecker(GRID), 10.0, lambda t: x, object_m=wall - x)
     assert found.cells == ()
-    assert ProgressChecker(None).blocking_cells(observe(0.0, x)) == ()  # no map, no cells
+    x0 = GRID.cell_to_world((3, 3))[0]
+    (blind,) = watch(ProgressChecker(GRID), 10.0, lambda t: x0, object_m=None)
+    assert blind.cells == ()  # stuck on nothing it can see: no cell is to blame
+    assert ProgressChecker(None).blocking_cells(observe(0.0, x0)) == ()  # no map, no cells
 
 
 def context(seen: int = 1) -> ResponseContext:

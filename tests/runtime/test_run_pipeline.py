@@ -83,6 +83,16 @@ def response_delays(result: dict) -> list[float]:
     return delays
 
 
+def anomaly_recoveries(result: dict) -> list[dict]:
+    """The recoveries from the scenario's anomalies. The others may only be the progress
+    checker's retreats from a wall of the map (the follower arcing into a wall near a goal on
+    this tight map, no cell to blame): those block nothing."""
+    stalls = [r for r in result["recoveries"] if r["cause"] == "no_progress"]
+    assert all(not r["details"]["blocked"] for r in stalls), stalls
+    assert result["blocked_cells"] == []
+    return [r for r in result["recoveries"] if r["cause"] != "no_progress"]
+
+
 def assert_recovered(result: dict) -> None:
     assert result["success"] and result["state"] == "docked"
     assert result["coverage"] == 1.0
@@ -109,8 +119,9 @@ def test_flip_is_acknowledged_automatically_and_coverage_resumes(flip_run):
     assert intervention["acked_by"] == "auto"
     assert intervention["acked_at"] - intervention["raised_at"] == pytest.approx(20.0)
     assert intervention["resumed_at"] >= intervention["acked_at"]
-    (detection,) = result["detections"]
-    assert detection["cause"] == "wheels_off_ground" and detection["handling"] == "responding"
+    (detection,) = [d for d in result["detections"] if d["cause"] == "wheels_off_ground"]
+    assert detection["handling"] == "responding"
+    assert [r["cause"] for r in anomaly_recoveries(result)] == ["wheels_off_ground"]
     assert 15.0 < detection["sim_time"] < 15.5
     # Detected on the first tick the true tilt passed the 0.4 rad rule, not later.
     tipped = next(t for t, tilt, _, _ in result["timeline"] if tilt > 0.4)
@@ -136,12 +147,14 @@ def test_threshold_met_shallowly_is_crossed_perpendicularly(map_path):
     run = make_run(map_path, [{"type": "doorway", "cell": [3, 5]}])
     result, details = run_watching(run)
     assert_recovered(result)
-    trees = {r["tree"] for r in result["recoveries"]}
-    assert trees == {"perpendicular_alignment_to_doorway"}
-    assert {r["details"]["lane"] for r in result["recoveries"]} == {3, 4}
+    crossings = anomaly_recoveries(result)
+    assert {r["tree"] for r in crossings} == {"perpendicular_alignment_to_doorway"}
+    assert {r["details"]["lane"] for r in crossings} == {3, 4}
+    assert len(crossings) == 2
     assert "recovering" in details
     kinds = [e.kind for e in run.bus.history()]
-    assert kinds.count("recovery_started") == kinds.count("recovery_finished") == 2
+    started = kinds.count("recovery_started")
+    assert started == kinds.count("recovery_finished") == len(result["recoveries"])
 
 
 def without_doorway_row() -> FmeaTable:
@@ -208,7 +221,7 @@ def test_cable_without_replanning_is_pushed_once_and_the_route_goes_on(map_path)
     run = make_run(map_path, [cable], replan=False)
     result, _ = run_watching(run)
     assert_recovered(result)
-    assert [r["tree"] for r in result["recoveries"]] == ["move_cable"]
+    assert [r["tree"] for r in anomaly_recoveries(result)] == ["move_cable"]
     assert not run.sim.jammed
 
 
@@ -216,12 +229,12 @@ def test_ack_and_inject_detection_commands(map_path):
     run = make_run(map_path, [], auto_ack_s=None)
     for _ in range(40):
         run.tick()
-    injected = run.submit("inject_detection", "shear_cliff", [[3, 3]])
+    injected = run.submit("inject_detection", "small_surface_change", [[3, 3]])
     run.tick()
-    assert injected.result(timeout=1) == {"cause": "shear_cliff", "cells": [[3, 3]]}
+    assert injected.result(timeout=1) == {"cause": "small_surface_change", "cells": [[3, 3]]}
     assert run.snapshot.detail == "awaiting_intervention"
     (pending,) = run.snapshot.pending_interventions
-    assert "No responder for solution 'retreat_and_navigate_around'" in pending.message
+    assert "No responder for solution 'perpendicular_alignment_and_speed'" in pending.message
     assert run.recoveries[0]["outcome"] == "no_responder"
     assert run.detections[0]["source"] == "injected"
     unknown = run.submit("ack", pending.id + 7)

@@ -4,8 +4,10 @@ As Nav2's progress checker: while a motion goal is active, the robot must get `r
 from a reference pose within `window_s`; each time it does, the reference moves to where it is.
 It judges from the robot's own pose estimate only. Every other detector watches one known cause
 (a ridge, a cable, a flip, a stranding); this one fires for whatever is left, an object the map
-does not show, a wheel caught on something, and names the cells the robot was trying to enter:
-the probe points ahead of its front along its heading, first cell that is not its own.
+does not show, a wheel caught on something. It names the cells of what the robot presses
+against only when its senses show something there: lidar returns in front of it that are not
+the walls of its map (an object's face). Against a wall it knows, or with nothing seen, it names
+no cell: the stall is real, but no cell of the floor is to blame.
 """
 
 from __future__ import annotations
@@ -18,20 +20,20 @@ import numpy as np
 from app.geometry import ROBOT_RADIUS_M
 from app.maps import Cell, GridMap
 from app.pipeline.detection.base import Cause, Detection, Observation
-from app.pipeline.detection.floor import WallProximity
-from app.pipeline.robot_io import Pose2D
+from app.pipeline.detection.floor import (
+    LIDAR_WALL_CLEARANCE_M,
+    WallProximity,
+    unmapped_returns,
+)
 
 PROGRESS_WINDOW_S = 10.0
 """Nav2's default `movement_time_allowance`."""
 REQUIRED_PROGRESS_M = 0.10
 """Nav2 requires 0.5 m; a vacuum's goals are single cells (0.35 m), so a tenth of a metre."""
-WALL_CONTACT_M = 0.02
-"""A point of the front half of the rim this close to a wall of the robot's map: the robot is
-pressed against a wall it knows (the follower arcing into one near a goal), which explains the
-stall; no cell of the map is to blame, so none is named."""
-PROBE_AHEAD_M = 0.05
-"""The first probe point lies this far beyond the front of the body; the second half a cell
-further, for a robot standing near the back of its cell."""
+OBJECT_REACH_M = 0.15
+"""A lidar return off the map's walls within this distance of the rim, in front of the robot
+(within `OBJECT_SECTOR_RAD` of the heading), is what it presses against."""
+OBJECT_SECTOR_RAD = math.radians(60.0)
 
 
 @dataclass
@@ -92,32 +94,30 @@ class ProgressChecker:
         )
 
     def blocking_cells(self, obs: Observation) -> tuple[Cell, ...]:
-        """The floor cell ahead of the robot's front (the one it was trying to enter), or none
-        when the probe meets a wall or leaves the map."""
-        grid, pose = self.grid, obs.pose
-        if grid is None or self._against_a_wall(pose):
+        """The floor cells holding lidar returns off the map's walls just in front of the rim:
+        the object the robot presses against, where it is sensed. None without a map or a scan
+        (nothing to tell an object from a wall by)."""
+        grid, scan, pose = self.grid, obs.lidar, obs.pose
+        if grid is None or scan is None:
             return ()
-        near = self.radius_m + PROBE_AHEAD_M
-        for ahead in (near, near + grid.cell_size / 2):
-            x = pose.x + ahead * math.cos(pose.yaw)
-            y = pose.y + ahead * math.sin(pose.yaw)
-            cell = grid.world_to_cell(x, y)
-            if cell == obs.cell:
-                continue
-            if grid.is_reachable(cell) and cell != tuple(grid.dock):
-                return (cell,)
+        if self._walls is None or self._walls.grid is not grid:
+            self._walls = WallProximity(grid, LIDAR_WALL_CLEARANCE_M)
+        points = unmapped_returns(scan, pose, self._walls)
+        if not len(points):
             return ()
-        return ()
-
-    def _against_a_wall(self, pose: Pose2D) -> bool:
-        assert self.grid is not None
-        if self._walls is None or self._walls.grid is not self.grid:
-            self._walls = WallProximity(self.grid, WALL_CONTACT_M)
-        angles = pose.yaw + np.radians(np.arange(-90, 91, 15))
-        rim = np.column_stack(
-            [pose.x + self.radius_m * np.cos(angles), pose.y + self.radius_m * np.sin(angles)]
+        dx, dy = points[:, 0] - pose.x, points[:, 1] - pose.y
+        ahead = (
+            np.abs(
+                np.arctan2(
+                    np.sin(np.arctan2(dy, dx) - pose.yaw), np.cos(np.arctan2(dy, dx) - pose.yaw)
+                )
+            )
+            <= OBJECT_SECTOR_RAD
         )
-        return bool(self._walls.near(rim).any())
+        close = np.hypot(dx, dy) <= self.radius_m + OBJECT_REACH_M
+        cells = {grid.world_to_cell(float(x), float(y)) for x, y in points[ahead & close]}
+        floor = sorted(c for c in cells if grid.is_reachable(c) and c not in (obs.cell, grid.dock))
+        return tuple(floor)
 
     def reset(self) -> None:
         self._ref = None
