@@ -18,7 +18,7 @@ run: $(STAMP)
 	$(PY) -m app
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist loadscope
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
