@@ -31,6 +31,7 @@ wait reported as measured when busy.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import sys
@@ -40,18 +41,36 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from app.anomalies import AnomalyEntry, KindContext  # noqa: E402
+from app.anomalies.box import boxes_ahead  # noqa: E402
 from app.eval.placement import open_floor_cable  # noqa: E402
-from app.maps import bundled_map_names, find_doorways, load_map  # noqa: E402
+from app.maps import Cell, GridMap, bundled_map_names, find_doorways, load_map  # noqa: E402
 from app.pipeline.behaviour.executor import CONTROL_HZ  # noqa: E402
+from app.pipeline.planning.coverage import plan_coverage  # noqa: E402
 from app.runtime import Run  # noqa: E402
 from app.scenario import Scenario  # noqa: E402
 
 TICK_S = 1.0 / CONTROL_HZ
 """One control tick."""
 
-CASES = ("none", "flip", "doorways", "cable", "all")
+CASES = (
+    "none",
+    "flip",
+    "doorways",
+    "cable",
+    "all",
+    "box",
+    "cable_on_threshold",
+    "flip_during_cable",
+)
 """`none` is the baseline (no anomaly, pipeline on, run once per map): the other cases' overhead
-is their sim time minus its."""
+is their sim time minus its. `box`: a box the map does not show, on the route 8 or more cells
+from the dock (success counts the cells it blocks as reported, `blocked` column);
+`cable_on_threshold`: a threshold across the first doorway the route crosses and a 3-cell cable
+lying along its lane from the door cell on; `flip_during_cable`: the `cable` case, the robot
+knocked over 2 s into the cable's recovery."""
+
+FLIP_INTO_CABLE_S = 2.0
 
 
 def anomalies_for(name: str, case: str) -> list[dict]:
@@ -59,14 +78,61 @@ def anomalies_for(name: str, case: str) -> list[dict]:
     flip = [{"type": "flip", "at_s": 30}]
     doors = [{"type": "doorway", "cell": list(d.cells[0])} for d in find_doorways(grid)]
     cable = [{"type": "cable", "cells": open_floor_cable(grid)}]
+    if case == "box":
+        return [{"type": "box", "cell": list(box_on_route(grid))}]
+    if case == "cable_on_threshold":
+        door, cells = cable_through_first_door(grid)
+        return [{"type": "doorway", "cell": list(door)}, {"type": "cable", "cells": cells}]
     cases = {
         "none": [],
         "flip": flip,
         "doorways": doors,
         "cable": cable,
         "all": flip + doors + cable,
+        "flip_during_cable": cable,
     }
     return cases[case]
+
+
+def box_on_route(grid: GridMap, *, first: int = 8) -> Cell:
+    """The first cell at least `first` cells along the initial coverage route where a box may
+    stand (BOX's own rule: not the dock, not a doorway)."""
+    route = plan_coverage(grid, grid.dock).cells
+    ctx = KindContext(grid, tuple(find_doorways(grid)))
+    cell, _ = next(boxes_ahead(ctx, route, first=first, last=len(route) - 2))
+    return cell
+
+
+def cable_through_first_door(grid: GridMap) -> tuple[Cell, list[list[int]]]:
+    """The first doorway cell the initial route enters, and a cable from it 3 cells along the
+    passage, into the room the route enters (or out the other side where that is walled)."""
+    doors = find_doorways(grid)
+    by_cell = {c: d for d in doors for c in d.cells}
+    for prev, cell in itertools.pairwise(plan_coverage(grid, grid.dock).cells):
+        door = by_cell.get(cell)
+        if door is None:
+            continue
+        step = (cell[0] - prev[0], cell[1] - prev[1])
+        axis = (1, 0) if door.passage == "vertical" else (0, 1)
+        if abs(step[0]) != axis[0] or abs(step[1]) != axis[1]:
+            continue  # entered along the wall, not through the door
+        for sign in (1, -1):
+            cells = [(cell[0] + sign * k * step[0], cell[1] + sign * k * step[1]) for k in range(3)]
+            if all(grid.is_reachable(c) and c != tuple(grid.dock) for c in cells):
+                return cell, [list(c) for c in cells]
+    raise ValueError(f"map {grid.name}: the route crosses no doorway with room for a cable")
+
+
+def knock_over_during_cable(run: Run) -> bool:
+    """Knock the robot over once the cable's recovery has run FLIP_INTO_CABLE_S."""
+    ctl = run.recovery
+    current = ctl.current_response if ctl is not None else None
+    if current is None or current.tree != "move_cable":
+        return False
+    if run.sim.sim_time - current.started_at < FLIP_INTO_CABLE_S - 1e-9:
+        return False
+    run.add_anomaly(AnomalyEntry.make("flip"))
+    return True
 
 
 def bench_one(job: tuple[str, str, str, bool]) -> dict:
@@ -82,7 +148,17 @@ def bench_one(job: tuple[str, str, str, bool]) -> dict:
     )
     t0 = time.perf_counter()
     run = Run(scenario)
-    result = run.run_to_end().to_dict()
+    if case == "flip_during_cable":
+        hooked = False
+        while not run.finished:
+            run.tick()
+            hooked = hooked or knock_over_during_cable(run)
+        result = run.result().to_dict()
+        if not hooked:
+            result["failure_reason"] = "flip_never_landed"
+            result["success"] = False
+    else:
+        result = run.run_to_end().to_dict()
     wall = time.perf_counter() - t0
     recoveries = result["recoveries"]
     return {
@@ -100,6 +176,8 @@ def bench_one(job: tuple[str, str, str, bool]) -> dict:
         "recoveries_succeeded": sum(r["outcome"] == "succeeded" for r in recoveries),
         "interventions": len(result["interventions"]),
         "detections": len(result["detections"]),
+        "blocked_cells": len(result["blocked_cells"]),
+        "cleanable_coverage": result["cleanable_coverage"],
         "max_latency_ticks": max((r["latency_ticks"] for r in recoveries), default=None),
         "latencies": [
             {
@@ -179,20 +257,20 @@ def main() -> int:
             )
     add_overheads(rows)
     print(
-        f"{'map':14s} {'case':9s} {'det':9s} {'replan':6s} {'ok':>3s} {'cov':>6s} {'state':>7s} "
-        f"{'sim s':>7s} {'wall s':>6s} {'rec':>5s} {'int':>3s} {'lat':>3s} {'over s':>6s} "
-        f"{'s/rec':>5s}  failure"
+        f"{'map':14s} {'case':18s} {'det':9s} {'replan':6s} {'ok':>3s} {'cov':>6s} "
+        f"{'state':>7s} {'sim s':>7s} {'wall s':>6s} {'rec':>5s} {'int':>3s} {'lat':>3s} "
+        f"{'over s':>6s} {'s/rec':>5s} {'blk':>3s}  failure"
     )
     for row in rows:
         lat = "-" if row["max_latency_ticks"] is None else str(row["max_latency_ticks"])
         replan = "-" if row["case"] == "none" else ("yes" if row["replan"] else "no")
         print(
-            f"{row['map']:14s} {row['case']:9s} {row['detection']:9s} {replan:6s} "
+            f"{row['map']:14s} {row['case']:18s} {row['detection']:9s} {replan:6s} "
             f"{'y' if row['success'] else 'n':>3s} {row['coverage']:6.3f} {row['state']:>7s} "
             f"{row['sim_time_s']:7.1f} {row['wall_time_s']:6.1f} "
             f"{row['recoveries_succeeded']:>2d}/{row['recoveries']:<2d} {row['interventions']:3d} "
-            f"{lat:>3s} {_fmt(row['overhead_s'], 6)} {_fmt(row['overhead_per_recovery_s'], 5)}  "
-            f"{row['failure_reason']}"
+            f"{lat:>3s} {_fmt(row['overhead_s'], 6)} {_fmt(row['overhead_per_recovery_s'], 5)} "
+            f"{row['blocked_cells']:3d}  {row['failure_reason']}"
         )
     by_key = {(r["map"], r["case"], r["detection"], r["replan"]): r for r in rows}
     for (name, case, mode, replan), row in by_key.items():

@@ -83,7 +83,7 @@ def test_maps_list_the_bundled_maps_and_the_served_one(client):
     assert client.get("/api/health").json()["map"] == "two_rooms"
 
 
-def test_fmea_lists_the_seven_causes_of_the_dissertation_and_high_centred(client):
+def test_fmea_lists_the_seven_causes_of_the_dissertation_high_centred_and_no_progress(client):
     rows = client.get("/api/fmea").json()
     assert {r["cause"] for r in rows} == {
         "doorway_boundary",
@@ -94,6 +94,7 @@ def test_fmea_lists_the_seven_causes_of_the_dissertation_and_high_centred(client
         "small_surface_change",
         "wheel_slippage",
         "semi_static_object",
+        "no_progress",
     }
     flip = next(r for r in rows if r["cause"] == "wheels_off_ground")
     assert flip["solution"]["kind"] == "manual" and "upright" in flip["solution"]["message"]
