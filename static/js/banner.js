@@ -1,5 +1,5 @@
-// The red banner of a pending manual intervention ("Place robot upright") and its
-// Acknowledge button.
+// The red banner of the most severe pending manual intervention ("Place robot upright"), the
+// others that wait after it, and its Acknowledge button.
 import { api } from "./api.js";
 import { $ } from "./dom.js";
 import { clock, words } from "./format.js";
@@ -14,9 +14,13 @@ export function renderBanner(snap) {
   }
   const first = pending[0];
   $("banner-title").textContent = first.message;
+  // The list comes most severe first: the banner answers that one and says what else waits,
+  // so acknowledging it never hides another request.
+  const others = pending.slice(1).map((i) => i.message);
   $("banner-detail").textContent =
     `cause: ${words(first.cause)} · since ${clock(first.since)} sim` +
-    ` (${new Date(first.since_wall * 1000).toLocaleTimeString()})`;
+    ` (${new Date(first.since_wall * 1000).toLocaleTimeString()})` +
+    (others.length ? ` · ${others.length} more waiting: ${others.join("; ")}` : "");
   banner.dataset.id = String(first.id);
   banner.hidden = false;
 }
