@@ -302,7 +302,8 @@ class AnomalyRequest(BaseModel):
 
     - doorway: a raised threshold across the doorway holding `cell`;
     - cable: a cable along the straight run of cells from `start` to `end` (both included);
-    - flip: a knock that tips the robot over, no position.
+    - flip: a knock that tips the robot over, no position;
+    - box: a heavy box the map does not show, on `cell`.
 
     Without a position the server places it where the robot will meet it soon.
     """

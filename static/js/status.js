@@ -24,13 +24,13 @@ export function renderStatus(snap) {
   const bar = $("coverage-bar");
   bar.style.width = `${pct.toFixed(1)}%`;
   bar.dataset.done = String(Boolean(snap && snap.state === "docked"));
-  const blocked = snap && snap.blocked_cells ? snap.blocked_cells.length : 0;
+  $("coverage").textContent = `${pct.toFixed(1)}%`;
+  $("cells").textContent = snap ? `${snap.cleaned_cells} / ${snap.reachable_cells}` : "–";
   // With cells reported blocked, both figures: of the whole floor, and of what stayed cleanable.
-  $("coverage").textContent = blocked
-    ? `${pct.toFixed(1)}% (${(100 * snap.cleanable_coverage).toFixed(1)}% of cleanable)`
-    : `${pct.toFixed(1)}%`;
-  $("cells").textContent = snap
-    ? `${snap.cleaned_cells} / ${snap.reachable_cells}${blocked ? `, ${blocked} blocked` : ""}`
+  const blocked = snap && snap.blocked_cells ? snap.blocked_cells.length : 0;
+  $("cleanable-stat").hidden = !blocked;
+  $("cleanable").textContent = blocked
+    ? `${(100 * snap.cleanable_coverage).toFixed(1)}% (${blocked} blocked)`
     : "–";
   $("recoveries").textContent = snap ? String(snap.recoveries.length) : "0";
 }
