@@ -136,6 +136,17 @@ def test_a_cleaned_lane_gives_way_to_the_other():
     assert crossing.lane == 4
 
 
+def test_a_lane_through_a_blocked_cell_is_never_taken():
+    grid = GridMap.from_text(HOUSE)
+    door = next(d for d in find_doorways(grid) if len(d.cells) == 2)
+    assert plan_crossing(grid, door, (7, 11), entering=(6, 4)).lane == 4
+    # Something the robot cannot pass lies in lane 4's approach: lane 5 even against the tie.
+    crossing = plan_crossing(grid, door, (7, 11), entering=(6, 4), blocked=frozenset({(8, 4)}))
+    assert crossing.lane == 5
+    with pytest.raises(ResponseError, match="no lane"):
+        plan_crossing(grid, door, (7, 11), blocked=frozenset(door.cells))
+
+
 def test_the_doorway_holding_the_anomaly_wins_over_the_closest():
     grid = GridMap.from_text(HOUSE)
     doors = find_doorways(grid)

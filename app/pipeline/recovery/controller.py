@@ -436,6 +436,7 @@ class RecoveryController:
             hazard_cells=self._hazards(detection),
             replan=self.replan,
             seen=entry.detections if (entry := self.memory.match(detection)) else 1,
+            blocked_cells=self.memory.blocked(),
         )
         try:
             plan = responder.plan(ctx)

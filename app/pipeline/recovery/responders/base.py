@@ -60,6 +60,9 @@ class ResponseContext:
     hazard_cells: frozenset[Cell] = frozenset()
     replan: bool = True
     """Coverage will be replanned from wherever the recovery leaves the robot."""
+    blocked_cells: frozenset[Cell] = frozenset()
+    """Cells blocked in the robot's map (something there it must not drive into): plans never
+    enter them."""
     seen: int = 1
     """How many times the pipeline has detected this anomaly, this detection included (the
     detection memory's count): a responder can give up on a place it failed at before."""

@@ -104,8 +104,10 @@ def plan_crossing(
     out_cells: int = 2,
     min_clearance_m: float = 0.03,
     robot_radius_m: float = ROBOT_RADIUS_M,
+    blocked: frozenset[Cell] = frozenset(),
 ) -> DoorwayCrossing:
-    """Choose lane, side, approach and exit cells for crossing `doorway`.
+    """Choose lane, side, approach and exit cells for crossing `doorway`; a lane through a
+    `blocked` cell is never taken.
 
     Raises ResponseError when no lane has free floor on both sides.
     """
@@ -127,6 +129,13 @@ def plan_crossing(
         approach = _free_run_end(grid, cell_at, first, -step, out_cells)
         exit_ = _free_run_end(grid, cell_at, last, step, out_cells)
         if approach is None or exit_ is None:
+            continue
+        if any(
+            cell_at(i) in blocked
+            for i in range(
+                min(approach[along], exit_[along]), max(approach[along], exit_[along]) + 1
+            )
+        ):
             continue
         clearance = _lane_clearance(grid, doorway, lane, vertical, robot_radius_m)
         lane_cleaned = all(c in cleaned for c in doorway.cells if c[lateral] == lane)
@@ -248,12 +257,13 @@ class DoorwayResponder:
             cleaned=ctx.cleaned,
             entering=entering,
             out_cells=self.out_cells,
+            blocked=ctx.blocked_cells,
         )
         path = route(
             grid,
             ctx.robot_cell,
             crossing.approach_cell,
-            blocked=door.cells,
+            blocked=set(door.cells) | ctx.blocked_cells,
             avoid=ctx.hazard_cells - set(door.cells),
         )
         instructions = move_steps(path) + crossing_instructions(crossing)
