@@ -743,3 +743,19 @@ def test_each_recovery_reports_its_latency_queue_wait_and_what_it_arrived_during
     assert door_record["arrived_while"] == "recovering"
     assert door_record["latency_ticks"] == door_record["queue_wait_ticks"] == 7
     assert door_record["latency_s"] == pytest.approx(0.35)
+
+
+def test_a_detection_waiting_behind_another_of_its_own_tick_counts_as_arriving_busy():
+    grid = GridMap.from_text(
+        "\n".join(["##########", "#D.......#"] + ["#........#"] * 6 + ["##########"])
+    )
+    ctl = RecoveryController(FMEA, default_responders(), FakeExecutor(), grid)
+    cable = Detection(Cause.CABLE, tuple((4, c) for c in range(2, 7)), {}, 0.05, tick=1,
+                      robot_cell=(2, 4), anomaly_id="c")  # fmt: skip
+    flip = Detection(Cause.WHEELS_OFF_GROUND, (), {}, 0.05, tick=1)
+    ctl.tick(observe(1, cell=(2, 4), tilt=2.0), [cable, flip])
+    by_cause = {d["cause"]: d for d in ctl.detections}
+    assert by_cause["wheels_off_ground"]["handling"] == "responding"
+    assert by_cause["wheels_off_ground"]["arrived_while"] == "idle"
+    assert by_cause["cable"]["handling"] == "queued"
+    assert by_cause["cable"]["arrived_while"] == "took_another"

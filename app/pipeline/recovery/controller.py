@@ -251,7 +251,10 @@ class RecoveryController:
             else:
                 self._queue.add(d)
                 handling = "queued"
-            self._record_detection(d, handling, rows[id(d)], arrived_while)
+            # Idle, but answering another detection of this same tick: it waits like one that
+            # came while busy, and is counted with those.
+            came = "took_another" if handling == "queued" and chosen is not None else arrived_while
+            self._record_detection(d, handling, rows[id(d)], came)
             if handling == "queued":
                 self._queued_tick[id(d)] = obs.tick
             self.memory.remember(d)
