@@ -9,7 +9,6 @@ recovery pushed a cable), for runs with the recovery pipeline.
 from __future__ import annotations
 
 from collections.abc import Callable, Collection
-from dataclasses import replace
 from typing import TYPE_CHECKING
 
 from app.maps import Cell, GridMap, without_cells
@@ -75,16 +74,7 @@ def planners_avoiding(
         return without_cells(grid, blocked())
 
     def narrowed(*keep_free: Cell) -> GridMap:
-        base = robots_map()
-        cells = [
-            c for c in keep_clear() if base.in_bounds(c) and c != base.dock and c not in keep_free
-        ]
-        if not cells:
-            return base
-        free = base.free.copy()
-        for cell in cells:
-            free[cell] = False
-        return replace(base, free=free)
+        return without_cells(robots_map(), [c for c in keep_clear() if c not in keep_free])
 
     def plan_route(start: Cell, cleaned: frozenset[Cell]) -> list[Instruction]:
         from app.pipeline.behaviour.instructions import moves_to_instructions
