@@ -1,10 +1,11 @@
 """Sensor models of the simulated vacuum that need more than one MuJoCo sensor read.
 
-The forward floor-ranging array (the rays of a line-laser obstacle sensor, cast into the world
-geoms and the cable flexes), the brush roll's load (from real contact and constraint
-quantities) and the localisation error added to the pose. The `Simulator` owns one of each and
-decides when they sample; every function here only reads `MjData`, so sampling a sensor can
-never change the physics. docs/simulation.md gives the models and the figures measured on them.
+The planar lidar (rays cast round the lidar site), the forward floor-ranging array (the rays
+of a line-laser obstacle sensor, cast into the world geoms and the cable flexes), the brush
+roll's load (from real contact and constraint quantities) and the localisation error added to
+the pose. The `Simulator` owns one of each and decides when they sample; every function here
+only reads `MjData`, so sampling a sensor can never change the physics. docs/simulation.md
+gives the models and the figures measured on them.
 """
 
 from __future__ import annotations
@@ -15,8 +16,61 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from app.pipeline.robot_io import FloorScan
+from app.pipeline.robot_io import FloorScan, LidarScan
 from app.sim import constants as names
+
+
+class Lidar:
+    """The planar lidar: `rays` rays evenly round the lidar site, cast into the walls and the
+    anomalies (`LIDAR_GEOMGROUP`) by one `mj_multiRay`; a ray that hits nothing reads
+    `max_range`. Gaussian range noise comes from the generator given (the simulator's
+    `default_rng(seed)`), which nothing else draws from.
+    """
+
+    def __init__(
+        self, rays: int, max_range: float, noise_std: float, rng: np.random.Generator
+    ) -> None:
+        self.max_range = max_range
+        self.noise_std = noise_std
+        self._rng = rng
+        angles = np.linspace(-math.pi, math.pi, rays, endpoint=False)
+        self.angles = angles
+        self._dirs_body = np.column_stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)])
+        self._geomid = np.zeros(rays, dtype=np.int32)
+        self._dist = np.zeros(rays, dtype=np.float64)
+        self._geomgroup = np.asarray(names.LIDAR_GEOMGROUP, dtype=np.uint8)
+
+    def cast(
+        self, model: mujoco.MjModel, data: mujoco.MjData, site_id: int, sim_time: float
+    ) -> LidarScan:
+        origin = data.site_xpos[site_id].copy()
+        rot = data.site_xmat[site_id].reshape(3, 3)
+        vec = (self._dirs_body @ rot.T).ravel()
+        mujoco.mj_multiRay(
+            model,
+            data,
+            origin,
+            vec,
+            self._geomgroup,
+            1,
+            -1,
+            self._geomid,
+            self._dist,
+            None,
+            len(self.angles),
+            self.max_range,
+        )
+        ranges = self._dist.copy()
+        hit = ranges >= 0
+        if self.noise_std > 0:
+            ranges[hit] += self._rng.normal(0.0, self.noise_std, int(hit.sum()))
+        ranges = np.where(hit, np.clip(ranges, 0.0, self.max_range), self.max_range)
+        return LidarScan(
+            angles=self.angles.copy(),
+            ranges=ranges,
+            max_range=self.max_range,
+            sim_time=sim_time,
+        )
 
 
 @dataclass(frozen=True)

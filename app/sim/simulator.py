@@ -14,46 +14,33 @@ error are sampled here, inside `step()`, on a 20 Hz grid of sim time, each drawi
 a random stream of its own, so reading them any number of times, or switching them on, leaves
 the physics and every other reading bit-identical.
 
-Entanglement model (a cable in the brush roll): the sensor-only `brush` geom under the front of
-the belly detects real contacts with a cable (margin == gap, meant to make no force; a flex
-contact does not get the gap, so it presses on the cable lightly, docs/simulation.md). Such a
-contact while the robot drives forward at least `jam_min_speed` means the cable was run over
-and drawn under the belly, so the brush jams: the pre-allocated `connect` equality pins the
-brush point to the world and the robot cannot make progress. Pushing a cable slowly with the
-front bevel does not jam (the cable stays ahead of the brush, and below that speed a real brush
-roll clears it). `release_entanglement()` (what a recovery does once the cable is handled),
-`right_robot()` (a person lifting the robot) or removing that cable frees it; the brush re-arms
-once it has been clear of every cable for `JAM_REARM_S`.
+Each anomaly kind's bodies are built in `app.sim.builders`; the brush-jam model (a cable run
+over at speed tethers the robot until `release_entanglement()`, `right_robot()` or the cable's
+removal) is `app.sim.brush`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
-from app.anomalies.box import Box, box_corners, validate_box
-from app.anomalies.cable import Cable, cable_polyline, validate_cable
-from app.anomalies.doorway import DoorThreshold, threshold_strip, validate_threshold
-from app.anomalies.flip import Flip, validate_flip
+from app.anomalies.flip import Flip
 from app.geometry import tilt_from_quat, wrap_angle
 from app.maps import GridMap
 from app.pipeline.robot_io import Contacts, FloorScan, ImuReading, LidarScan, MotorLoads, Pose2D
-from app.sim import anomalies as anomaly_geometry
+from app.sim import builders
 from app.sim import constants as names
 from app.sim.anomalies import ActiveAnomaly, AnomalySpec
+from app.sim.brush import BRUSH_CHECK_STEPS, BrushJam
 from app.sim.robot import VacuumParams, add_vacuum
-from app.sim.sensors import FloorRanger, FloorRangerConfig, PoseError, brush_load
+from app.sim.sensors import FloorRanger, FloorRangerConfig, Lidar, PoseError, brush_load
 from app.sim.world import WallBox, add_world, wall_boxes
 
 TIMESTEP = 0.002
 """Physics step, seconds (implicitfast)."""
-BRUSH_CHECK_STEPS = 5
-"""While a cable is present the brush is checked every 10 ms (3 mm of travel at cruise)."""
-JAM_REARM_S = 0.5
-"""After a release the brush ignores cables until it has been clear of them this long."""
 WHEEL_TOUCH_N = 0.05
 """A wheel touch-sensor force above this (N) counts as the wheel being on the floor."""
 BUMPER_TOUCH_N = 0.5
@@ -137,20 +124,6 @@ class _Ids:
         )
 
 
-@dataclass
-class _Record:
-    """Book-keeping for one active anomaly."""
-
-    active: ActiveAnomaly
-    body_names: tuple[str, ...] = ()
-    mesh_names: tuple[str, ...] = ()
-    flex_name: str | None = None
-    frame_name: str | None = None
-    flip_end_step: int | None = None
-    flip_torque: np.ndarray | None = None
-    box_body: str | None = None
-
-
 class Simulator:
     """A MuJoCo robot vacuum in a world built from `grid`, spawned on the dock facing +x.
 
@@ -194,10 +167,8 @@ class Simulator:
         self.seed = seed
         self.params = params or VacuumParams()
         self.lidar_period = 1.0 / lidar_hz
-        self.lidar_range = lidar_range
-        self.lidar_noise_std = lidar_noise_std
         self.jam_min_speed = jam_min_speed
-        self._rng = np.random.default_rng(seed)
+        self._lidar = Lidar(lidar_rays, lidar_range, lidar_noise_std, np.random.default_rng(seed))
         self.floor_ranging = floor_ranging
         self._floor_ranger = FloorRanger(
             floor_ranger or FloorRangerConfig(),
@@ -240,22 +211,11 @@ class Simulator:
         self._steps = 0
         self._wheel_cmd = (0.0, 0.0)
         self._encoder_zero = self._hinge_angles()
-        self._records: dict[int, _Record] = {}
+        self._records: dict[int, builders.AnomalyRecord] = {}
         self._next_id = 1
-        self._jammed = False
-        self._jam_anchor: np.ndarray | None = None
-        self._jam_cable: int | None = None
-        self._rearm_clear_steps: int | None = None
+        self._brush = BrushJam(TIMESTEP)
         self._scan: LidarScan | None = None
         self._scan_step = -(10**9)
-        angles = np.linspace(-math.pi, math.pi, lidar_rays, endpoint=False)
-        self._ray_angles = angles
-        self._ray_dirs_body = np.column_stack(
-            [np.cos(angles), np.sin(angles), np.zeros_like(angles)]
-        )
-        self._ray_geomid = np.zeros(lidar_rays, dtype=np.int32)
-        self._ray_dist = np.zeros(lidar_rays, dtype=np.float64)
-        self._geomgroup = np.asarray(names.LIDAR_GEOMGROUP, dtype=np.uint8)
         self._floor_scan = self._sweep_floor() if floor_ranging else None
 
     # -- RobotIO ---------------------------------------------------------------------------------
@@ -297,7 +257,9 @@ class Simulator:
         """The latest scan; a new one is cast (lazily) when the last is a lidar period old."""
         period_steps = round(self.lidar_period / TIMESTEP)
         if self._scan is None or self._steps - self._scan_step >= period_steps:
-            self._scan = self._cast_scan()
+            self._scan = self._lidar.cast(
+                self.model, self.data, self._ids.lidar_site, self.sim_time
+            )
             self._scan_step = self._steps
         return self._scan
 
@@ -367,7 +329,7 @@ class Simulator:
             ]
             if flip_ends:
                 chunk = min(chunk, max(1, min(flip_ends) - self._steps))
-            watch_brush = self._brush_watch_needed()
+            watch_brush = self._brush.watching(self._records)
             if watch_brush:
                 chunk = min(chunk, BRUSH_CHECK_STEPS)
             self._advance(chunk)
@@ -375,7 +337,15 @@ class Simulator:
             if flip_ends:
                 self._update_flips()
             if watch_brush:
-                self._check_brush(chunk)
+                self._brush.check(
+                    self.model,
+                    self.data,
+                    self._ids,
+                    self._records,
+                    chunk,
+                    min_speed=self.jam_min_speed,
+                    forward_speed=lambda: self.body_velocity()[0],
+                )
 
     # -- ground truth and extra sensors ------------------------------------------------------------
     def true_pose(self) -> Pose2D:
@@ -443,32 +413,22 @@ class Simulator:
         record = self._records.get(anomaly_id)
         if record is None:
             raise KeyError(f"no active anomaly with id {anomaly_id}")
-        m, d = self.model, self.data
-        ncon = d.ncon
-        if ncon == 0:
-            return set()
-        geoms = d.contact.geom[:ncon]
-        flexes = d.contact.flex[:ncon]
-        active = d.contact.exclude[:ncon] == 0
-        anomaly_bodies = {m.body(name).id for name in record.body_names}
-        flex_id = self._ids.flexes.get(record.flex_name or "")
-        robot_root = self._ids.robot_body
-        out: set[str] = set()
-        for k in np.flatnonzero(active):
-            for side in (0, 1):
-                g, other_g, other_f = geoms[k, side], geoms[k, 1 - side], flexes[k, 1 - side]
-                if g < 0 or m.body_rootid[m.geom_bodyid[g]] != robot_root:
-                    continue
-                hits_flex = flex_id is not None and other_f == flex_id
-                hits_body = other_g >= 0 and int(m.geom_bodyid[other_g]) in anomaly_bodies
-                if hits_flex or hits_body:
-                    out.add(m.geom(g).name)
-        return out
+        return builders.robot_geoms_touching(
+            self.model, self.data, record, self._ids.flexes, self._ids.robot_body
+        )
+
+    @property
+    def lidar_range(self) -> float:
+        return self._lidar.max_range
+
+    @property
+    def lidar_noise_std(self) -> float:
+        return self._lidar.noise_std
 
     @property
     def jammed(self) -> bool:
         """Ground truth: the brush is jammed on a cable. The pipeline must never read this."""
-        return self._jammed
+        return self._brush.jammed
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warning counters that are non-zero, by warning name."""
@@ -486,7 +446,7 @@ class Simulator:
             tilt=self.tilt(),
             wheels_on_floor=self.wheel_contacts(),
             bumper=self.bumper(),
-            jammed=self._jammed,
+            jammed=self._brush.jammed,
             anomalies=tuple(self.anomalies()),
         )
 
@@ -494,18 +454,24 @@ class Simulator:
     def add_anomaly(self, spec: AnomalySpec) -> int:
         """Insert an anomaly now; returns its id. Raises ValueError (sim unchanged) on bad input."""
         anomaly_id = self._next_id
-        builders = {
-            DoorThreshold: self._add_threshold,
-            Cable: self._add_cable,
-            Flip: self._add_flip,
-            Box: self._add_box,
-        }
-        build = builders.get(type(spec))
+        build = builders.BUILDERS.get(type(spec))
         if build is None:
             raise ValueError(f"unknown anomaly spec {spec!r}")
-        record = build(anomaly_id, spec)  # type: ignore[operator]
+        site = builders.BuildSite(
+            mjspec=self._spec,
+            grid=self.grid,
+            robot=self.true_pose(),
+            robot_radius=self.params.radius,
+            robot_rotation=self._rotation(),
+            step=self._steps,
+            timestep=TIMESTEP,
+            recompile=self._recompile,
+        )
+        record = build(site, anomaly_id, spec)
         self._next_id += 1
         self._records[anomaly_id] = record
+        if record.flip_torque is not None:
+            self._apply_flip_torques()
         return anomaly_id
 
     def remove_anomaly(self, anomaly_id: int) -> None:
@@ -515,58 +481,32 @@ class Simulator:
         if record is None:
             raise KeyError(f"no active anomaly with id {anomaly_id}")
         del self._records[anomaly_id]
-        if self._jammed and self._jam_cable == anomaly_id:
+        if self._brush.jammed and self._brush.cable == anomaly_id:
             self.release_entanglement()
         if record.flip_torque is not None:
             self._apply_flip_torques()
-        if record.body_names or record.mesh_names or record.flex_name:
-            # The flex goes first: deleting its vertex bodies would take it along silently.
-            if record.flex_name is not None:
-                for equality in list(self._spec.equalities):
-                    # The cable's edge-length constraints name the flex.
-                    if equality.name1 == record.flex_name:
-                        self._spec.delete(equality)
-                self._spec.delete(self._spec.flex(record.flex_name))
-            for body_name in record.body_names:
-                self._spec.delete(self._spec.body(body_name))
-            if record.frame_name is not None:
-                self._spec.delete(self._spec.frame(record.frame_name))
-            for mesh_name in record.mesh_names:
-                self._spec.delete(self._spec.mesh(mesh_name))
+        if builders.remove_from_spec(self._spec, record):
             self._recompile()
 
     def anomalies(self) -> list[ActiveAnomaly]:
         """Active anomalies; a cable comes with its current vertex positions."""
-        out = []
-        for record in self._records.values():
-            active = record.active
-            if record.flex_name is not None:
-                flex = self._ids.flexes[record.flex_name]
-                adr, num = int(self.model.flex_vertadr[flex]), int(self.model.flex_vertnum[flex])
-                vertices = self.data.flexvert_xpos[adr : adr + num].copy()
-                active = replace(active, vertices=vertices)
-            elif record.box_body is not None:
-                active = replace(active, vertices=self._box_outline(record))
-            out.append(active)
-        return out
+        return [
+            builders.live_anomaly(self.model, self.data, self._ids.flexes, record)
+            for record in self._records.values()
+        ]
 
     def release_entanglement(self) -> bool:
         """Free a jammed brush (the cable has been dealt with); returns whether it was jammed."""
-        was = self._jammed
-        if was:
-            self._jammed = False
-            self._jam_anchor = None
-            self._jam_cable = None
-            self.data.eq_active[self._ids.jam_eq] = 0
-            self._rearm_clear_steps = 0
-        return was
+        return self._brush.release(self.data, self._ids)
 
     def right_robot(self) -> None:
         """What a person does when asked to help: lift the robot, set it down upright where it
         is (same x, y and heading), at rest. Lifting it also pulls any cable out of the brush
         and ends a flip. Nobody sets a robot down on a door threshold: one stranded on it (or
         lifted off it) goes down just beside it, on the side its centre was on."""
-        pose = self._beside_thresholds(self.true_pose())
+        pose = builders.beside_thresholds(
+            self._records.values(), self.true_pose(), self.params.radius
+        )
         ids, d = self._ids, self.data
         for anomaly_id in [k for k, r in self._records.items() if isinstance(r.active.spec, Flip)]:
             del self._records[anomaly_id]
@@ -579,23 +519,6 @@ class Simulator:
             d.qpos[adr] = self.params.rest_travel
         d.qvel[ids.robot_dofs] = 0.0
         mujoco.mj_forward(self.model, d)
-
-    def _beside_thresholds(self, pose: Pose2D) -> Pose2D:
-        """`pose`, moved square off any threshold strip its footprint overlaps."""
-        x, y = pose.x, pose.y
-        for record in self._records.values():
-            strip, spec = record.active.strip, record.active.spec
-            if strip is None or not isinstance(spec, DoorThreshold):
-                continue
-            ux, uy = math.cos(strip.yaw), math.sin(strip.yaw)
-            along = (x - strip.x) * ux + (y - strip.y) * uy
-            across = -(x - strip.x) * uy + (y - strip.y) * ux
-            clear = self.params.radius + spec.base_m / 2 + 0.02
-            if abs(along) > strip.length / 2 + self.params.radius or abs(across) >= clear:
-                continue
-            shift = math.copysign(clear, across if across else 1.0) - across
-            x, y = x - shift * uy, y + shift * ux
-        return Pose2D(x, y, pose.yaw)
 
     # -- internals -------------------------------------------------------------------------------
     def _advance(self, n: int) -> None:
@@ -633,165 +556,18 @@ class Simulator:
         for motor, speed in zip(self._ids.motors, self._wheel_cmd, strict=True):
             self.data.ctrl[motor] = speed / r
 
-    def _cast_scan(self) -> LidarScan:
-        ids = self._ids
-        origin = self.data.site_xpos[ids.lidar_site].copy()
-        rot = self.data.site_xmat[ids.lidar_site].reshape(3, 3)
-        vec = (self._ray_dirs_body @ rot.T).ravel()
-        mujoco.mj_multiRay(
-            self.model,
-            self.data,
-            origin,
-            vec,
-            self._geomgroup,
-            1,
-            -1,
-            self._ray_geomid,
-            self._ray_dist,
-            None,
-            len(self._ray_angles),
-            self.lidar_range,
-        )
-        ranges = self._ray_dist.copy()
-        hit = ranges >= 0
-        if self.lidar_noise_std > 0:
-            ranges[hit] += self._rng.normal(0.0, self.lidar_noise_std, int(hit.sum()))
-        ranges = np.where(hit, np.clip(ranges, 0.0, self.lidar_range), self.lidar_range)
-        return LidarScan(
-            angles=self._ray_angles.copy(),
-            ranges=ranges,
-            max_range=self.lidar_range,
-            sim_time=self.sim_time,
-        )
-
-    def _recompile(self) -> None:
+    def _recompile(self) -> mujoco.MjModel:
         """Recompile the edited spec keeping the state, then restore what lives outside it."""
         self.model, self.data = self._spec.recompile(self.model, self.data)
         self._ids = _Ids.resolve(self.model)
         self._apply_controls()
         self._apply_flip_torques()
-        if self._jammed and self._jam_anchor is not None:
-            self.model.eq_data[self._ids.jam_eq, 3:6] = self._jam_anchor
-            self.data.eq_active[self._ids.jam_eq] = 1
-        else:
-            self.data.eq_active[self._ids.jam_eq] = 0
+        self._brush.restore(self.model, self.data, self._ids)
         mujoco.mj_forward(self.model, self.data)
-
-    def _robot_clearance(self, points: np.ndarray, half_width: float, what: str) -> None:
-        pose = self.true_pose()
-        gap = anomaly_geometry.distance_to_polyline((pose.x, pose.y), points)
-        if gap < self.params.radius + half_width + 0.01:
-            raise ValueError(f"{what}: the robot stands on it ({gap:.2f} m from the robot centre)")
-
-    def _add_threshold(self, anomaly_id: int, spec: DoorThreshold) -> _Record:
-        door = validate_threshold(self.grid, spec)
-        strip = threshold_strip(self.grid, door)
-        self._robot_clearance(np.asarray(strip.endpoints()), spec.base_m / 2, "door threshold")
-        body_name = names.THRESHOLD_BODY.format(id=anomaly_id)
-        body = self._spec.worldbody.add_body(
-            name=body_name,
-            pos=[strip.x, strip.y, 0.0],
-            quat=[math.cos(strip.yaw / 2), 0.0, 0.0, math.sin(strip.yaw / 2)],
-        )
-        common = {
-            "contype": names.COLLIDE_SOLID,
-            "conaffinity": names.COLLIDE_SOLID,
-            "group": names.GROUP_ANOMALY,
-            "rgba": [0.55, 0.35, 0.2, 1.0],
-        }
-        meshes: tuple[str, ...] = ()
-        if spec.profile == "ridge":
-            mesh_name = f"{body_name}_mesh"
-            verts = anomaly_geometry.ridge_vertices(strip.length, spec.base_m, spec.height_m)
-            self._spec.add_mesh(name=mesh_name, uservert=verts.ravel().tolist())
-            body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh_name, **common)
-            meshes = (mesh_name,)
-        else:
-            body.add_geom(
-                type=mujoco.mjtGeom.mjGEOM_BOX,
-                size=[strip.length / 2, spec.base_m / 2, spec.height_m / 2],
-                pos=[0.0, 0.0, spec.height_m / 2],
-                **common,
-            )
-        self._recompile()
-        active = ActiveAnomaly(id=anomaly_id, spec=spec, added_at=self.sim_time, strip=strip)
-        return _Record(active=active, body_names=(body_name,), mesh_names=meshes)
-
-    def _add_cable(self, anomaly_id: int, spec: Cable) -> _Record:
-        validate_cable(self.grid, spec)
-        path = cable_polyline(self.grid, spec.cells)
-        self._robot_clearance(path, spec.diameter_m / 2, "cable")
-        points = anomaly_geometry.resample_polyline(path, 0.1)
-        vertices = np.column_stack([points, np.full(len(points), spec.diameter_m / 2 + 0.0005)])
-        prefix = names.ANOMALY_PREFIX.format(id=anomaly_id)
-        child = mujoco.MjSpec.from_string(anomaly_geometry.cable_xml(vertices, spec))
-        frame_name = f"{prefix}frame"
-        frame = self._spec.worldbody.add_frame(name=frame_name)
-        self._spec.attach(child, prefix=prefix, frame=frame)
-        self._recompile()
-        body_names = tuple(
-            self.model.body(i).name
-            for i in range(self.model.nbody)
-            if self.model.body(i).name.startswith(prefix)
-        )
-        active = ActiveAnomaly(id=anomaly_id, spec=spec, added_at=self.sim_time)
-        return _Record(
-            active=active,
-            body_names=body_names,
-            flex_name=f"{prefix}cable",
-            frame_name=frame_name,
-        )
-
-    def _add_box(self, anomaly_id: int, spec: Box) -> _Record:
-        validate_box(self.grid, spec)
-        x, y = self.grid.cell_to_world(spec.cell)
-        half = spec.size_m / 2
-        self._robot_clearance(box_corners(x, y, 0.0, half)[[0, 1, 2, 3, 0]], 0.0, "box")
-        body_name = names.BOX_BODY.format(id=anomaly_id)
-        body = self._spec.worldbody.add_body(name=body_name, pos=[x, y, spec.height_m / 2])
-        body.add_freejoint(name=f"{body_name}_free")
-        body.add_geom(
-            type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=[half, half, spec.height_m / 2],
-            mass=spec.mass_kg,
-            friction=[spec.friction, 0.005, 0.0001],
-            contype=names.COLLIDE_SOLID,
-            conaffinity=names.COLLIDE_SOLID,
-            group=names.GROUP_ANOMALY,
-            rgba=[0.57, 0.25, 0.05, 1.0],
-        )
-        self._recompile()
-        active = ActiveAnomaly(id=anomaly_id, spec=spec, added_at=self.sim_time)
-        return _Record(active=active, body_names=(body_name,), box_body=body_name)
-
-    def _box_outline(self, record: _Record) -> np.ndarray:
-        """The box's four top corners now (it may have been nudged or turned)."""
-        spec = record.active.spec
-        assert isinstance(spec, Box) and record.box_body is not None
-        body = self.data.body(record.box_body)
-        yaw = math.atan2(float(body.xmat[3]), float(body.xmat[0]))
-        corners = box_corners(float(body.xpos[0]), float(body.xpos[1]), yaw, spec.size_m / 2)
-        return np.column_stack([corners, np.full(4, float(body.xpos[2]) + spec.height_m / 2)])
-
-    def _add_flip(self, anomaly_id: int, spec: Flip) -> _Record:
-        validate_flip(spec)
-        heading = self._rotation()[:, 0].copy()
-        heading[2] = 0.0
-        heading /= max(float(np.linalg.norm(heading)), 1e-9)
-        # A positive torque about the heading rolls the left side up, i.e. to the right.
-        torque = heading * spec.torque_nm * spec.direction
-        end_step = self._steps + max(1, round(spec.duration_s / TIMESTEP))
-        active = ActiveAnomaly(id=anomaly_id, spec=spec, added_at=self.sim_time)
-        record = _Record(active=active, flip_end_step=end_step, flip_torque=torque)
-        self._records[anomaly_id] = record
-        self._apply_flip_torques()
-        return record
+        return self.model
 
     def _apply_flip_torques(self) -> None:
-        total = np.zeros(3)
-        for record in self._records.values():
-            if record.flip_torque is not None and record.flip_end_step is not None:
-                total += record.flip_torque
+        total = builders.total_flip_torque(self._records.values())
         self.data.xfrc_applied[self._ids.robot_body, 3:6] = total
 
     def _update_flips(self) -> None:
@@ -799,47 +575,6 @@ class Simulator:
             if record.flip_end_step is not None and self._steps >= record.flip_end_step:
                 record.flip_end_step = None
         self._apply_flip_torques()
-
-    def _brush_watch_needed(self) -> bool:
-        return not self._jammed and any(r.flex_name is not None for r in self._records.values())
-
-    def _cable_under_brush(self) -> int | None:
-        """The id of a cable anomaly the brush touches, or None."""
-        ncon = self.data.ncon
-        if ncon == 0:
-            return None
-        contact = self.data.contact
-        geoms = contact.geom[:ncon]
-        flexes = contact.flex[:ncon]
-        brush = (geoms == self._ids.brush_geom).any(axis=1)
-        if not brush.any():
-            return None
-        touched = set(flexes[brush].ravel().tolist())
-        for anomaly_id, record in self._records.items():
-            if record.flex_name is not None and self._ids.flexes[record.flex_name] in touched:
-                return anomaly_id
-        return None
-
-    def _check_brush(self, chunk: int) -> None:
-        cable = self._cable_under_brush()
-        touching = cable is not None
-        if self._rearm_clear_steps is not None:
-            # Released: wait until the brush has been clear of every cable for a while.
-            self._rearm_clear_steps = 0 if touching else self._rearm_clear_steps + chunk
-            if self._rearm_clear_steps * TIMESTEP >= JAM_REARM_S:
-                self._rearm_clear_steps = None
-            return
-        if not touching:
-            return
-        forward, _ = self.body_velocity()
-        if forward < self.jam_min_speed:
-            return
-        anchor = self.data.site_xpos[self._ids.brush_site].copy()
-        self.model.eq_data[self._ids.jam_eq, 3:6] = anchor
-        self.data.eq_active[self._ids.jam_eq] = 1
-        self._jam_anchor = anchor
-        self._jammed = True
-        self._jam_cable = cable
 
 
 def _stream(seed: int, key: int) -> np.random.Generator:
