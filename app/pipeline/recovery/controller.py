@@ -21,8 +21,9 @@ pre-empts: the recovery is aborted and its detection queued again, to be planned
 the robot's new state. Among detections due together a cable lying in a waiting doorway goes
 first, then the FMEA severity, then the oldest. A response starts on the tick its detection is
 taken up; `latency_ticks` counts from the detection's own tick, queue wait included. What it
-keeps of each response and intervention is in `app.pipeline.recovery.records`; the events it
-publishes are in `app.pipeline.events`.
+keeps of each response and intervention is in `app.pipeline.recovery.records`; the requests for
+a person, from raising to resuming, are kept by its `InterventionDesk`
+(`app.pipeline.recovery.interventions`); the events it publishes are in `app.pipeline.events`.
 """
 
 from __future__ import annotations
@@ -34,7 +35,6 @@ from typing import Any, Protocol
 
 from py_trees.common import Status
 
-from app.geometry import tilt_from_quat
 from app.maps import Cell, GridMap
 from app.pipeline.behaviour.instructions import Instruction
 from app.pipeline.control.follower import DriveStall
@@ -44,28 +44,17 @@ from app.pipeline.events import (
     DetectionEvent,
     Event,
     FmeaMatchEvent,
-    InterventionAckedEvent,
-    InterventionRaisedEvent,
     RecoveryFinishedEvent,
     RecoveryStartedEvent,
 )
 from app.pipeline.recovery.arbitration import DetectionQueue, priority, same_anomaly
 from app.pipeline.recovery.fmea import FmeaRow, FmeaTable, SolutionKind
+from app.pipeline.recovery.interventions import InterventionDesk
 from app.pipeline.recovery.memory import DetectionMemory
 from app.pipeline.recovery.outcome import SweepChecker
-from app.pipeline.recovery.records import (
-    Intervention,
-    InterventionError,
-    ResponseOutcome,
-    ResponseRecord,
-)
+from app.pipeline.recovery.records import Intervention, ResponseOutcome, ResponseRecord
 from app.pipeline.recovery.responders import Responder, ResponseContext, ResponseError
 from app.pipeline.recovery.responders.manual import TREE as AWAIT_TREE
-
-
-def _urgency(intervention: Intervention) -> tuple[int, int, float, int]:
-    return intervention.urgency
-
 
 MAX_SWEEPS = 2
 """Sweeps of one cable before a person is asked: the first, and one more when the check by
@@ -151,20 +140,12 @@ class RecoveryController:
         self.executor = executor
         self.grid = grid
         self.replan = replan
-        self.auto_ack_s = auto_ack_s
         self.publish = publish
-        self.on_acknowledged = on_acknowledged
-        self.detectors = detectors
-        self.tilt_limit = tilt_limit
-        self.settled_by_person = frozenset(settled_by_person)
         self._wall_clock = wall_clock
         self.state = ResponderState.IDLE
         self.responses: list[ResponseRecord] = []
-        self.interventions: list[Intervention] = []
         self.detections: list[dict[str, Any]] = []
         self._current: ResponseRecord | None = None
-        self._open: list[Intervention] = []
-        """Interventions raised and not yet resumed from (acknowledged or not)."""
         self._queued_tick: dict[int, int] = {}
         """id(detection) -> the tick it last entered the queue."""
         self._pre_empted: set[int] = set()
@@ -175,6 +156,20 @@ class RecoveryController:
         self.sweep_checker = SweepChecker(grid)
         self.memory = DetectionMemory()
         """Every anomaly detected so far, where it was sensed, and what was done about it."""
+        self.desk = InterventionDesk(
+            self.memory,
+            self._queue,
+            record_of=self._record_of,
+            finish=lambda record: self._finish(ResponseOutcome.SUCCEEDED, record),
+            mark=self._mark,
+            emit=self._emit,
+            clock=lambda: self._sim_time,
+            auto_ack_s=auto_ack_s,
+            on_acknowledged=on_acknowledged,
+            detectors=detectors,
+            tilt_limit=tilt_limit,
+            settled_by_person=settled_by_person,
+        )
 
     # -- views ----------------------------------------------------------------------------
 
@@ -184,19 +179,21 @@ class RecoveryController:
         return "" if self.state is ResponderState.IDLE else self.state.value
 
     @property
+    def interventions(self) -> list[Intervention]:
+        """Every intervention raised, oldest first."""
+        return self.desk.interventions
+
+    @property
     def pending_interventions(self) -> tuple[Intervention, ...]:
         """Every request not acknowledged yet, most urgent first (FMEA level, permanent before
         transient, then the oldest)."""
-        return tuple(sorted((i for i in self._open if not i.acknowledged), key=_urgency))
+        return self.desk.pending
 
     @property
     def pending_intervention(self) -> Intervention | None:
         """The most urgent unacknowledged request; once all are acknowledged, the most urgent
         one the robot is still held for (until it is upright); None when nothing is open."""
-        pending = self.pending_interventions
-        if pending:
-            return pending[0]
-        return min(self._open, key=_urgency, default=None)
+        return self.desk.current
 
     @property
     def current_response(self) -> ResponseRecord | None:
@@ -293,12 +290,7 @@ class RecoveryController:
         anomaly."""
         if self._current is not None and same_anomaly(detection, self._current.detection):
             return True
-        return any(
-            record is not None and same_anomaly(detection, record.detection)
-            for i in self._open
-            if not i.acknowledged
-            for record in (self._record_of(i),)
-        )
+        return self.desk.answering(detection)
 
     def _record_of(self, intervention: Intervention) -> ResponseRecord | None:
         return next((r for r in self.responses if r.id == intervention.response_id), None)
@@ -584,31 +576,16 @@ class RecoveryController:
     def _poll_intervention(self, obs: Observation) -> None:
         """Hold the robot until every open request is acknowledged and it is upright; each is
         acknowledged on its own (by a person, or `auto_ack_s` after it was raised)."""
-        if not self._open:
+        if not self.desk.open:
             self.state = ResponderState.IDLE
             self.executor.end_error_state(replan=self.replan)
             return
-        if self.auto_ack_s is not None:
-            for pending in self.pending_interventions:
-                if obs.sim_time - pending.raised_at >= self.auto_ack_s - 1e-9:
-                    self.acknowledge(pending.id, by="auto")
-        if any(not i.acknowledged for i in self._open) or not self._upright(obs):
+        replan = self.desk.poll(obs, replan=self.replan)
+        if replan is None:
             return
-        replan = self.replan
-        for intervention in sorted(self._open, key=lambda i: i.id):
-            intervention.resumed_at = obs.sim_time
-            record = self._record_of(intervention)
-            if record is not None and record.replan is not None:
-                replan = replan or record.replan  # a request that blocked cells needs a new plan
-            if record is not None and record.outcome is ResponseOutcome.RUNNING:
-                self._finish(ResponseOutcome.SUCCEEDED, record)  # a manual solution: done
-        self._open = []
         self._current = None
         self.state = ResponderState.IDLE
         self.executor.end_error_state(replan=replan)
-
-    def _upright(self, obs: Observation) -> bool:
-        return tilt_from_quat(obs.imu.quat) <= self.tilt_limit and any(obs.contacts.wheels_on_floor)
 
     # -- interventions --------------------------------------------------------------------
 
@@ -622,73 +599,11 @@ class RecoveryController:
         robot is upright. Raises InterventionError when nothing is pending or the id is not a
         pending one.
         """
-        waiting = self.pending_interventions
-        if not waiting:
-            raise InterventionError("no intervention is waiting for an acknowledgement")
-        if intervention_id is None:
-            pending = waiting[0]
-        else:
-            found = next((i for i in waiting if i.id == intervention_id), None)
-            if found is None:
-                raise InterventionError(
-                    f"intervention {intervention_id} is not pending "
-                    f"(pending: {', '.join(str(i.id) for i in waiting)})"
-                )
-            pending = found
-        pending.acked_at = self._sim_time
-        pending.acked_by = by
-        self._settle(pending)
-        self._emit(
-            InterventionAckedEvent,
-            intervention_id=pending.id,
-            by=by,
-            waited_s=self._sim_time - pending.raised_at,
-        )
-        if self.on_acknowledged is not None:
-            self.on_acknowledged(pending)
-        return pending
-
-    def _settle(self, intervention: Intervention) -> None:
-        record = self._record_of(intervention)
-        if record is None or record.detection.cause not in self.settled_by_person:
-            return
-        entry = self.memory.match(record.detection)
-        if entry is not None:
-            self.memory.forget(entry)
-        # The person took it away: nothing waiting about it is left to answer.
-        for waiting in self._queue.take_same(record.detection):
-            self._mark(waiting, "handling", "merged")
-        self._resolve(record)
-
-    def _resolve(self, record: ResponseRecord) -> None:
-        """Tell the oracle of the record's cause to stop watching its anomaly (the person took
-        it away)."""
-        anomaly_id = record.detection.anomaly_id
-        if self.detectors is None or anomaly_id is None:
-            return
-        oracle = self.detectors.oracle(record.detection.cause)
-        if oracle is not None:
-            oracle.resolve(anomaly_id)
+        return self.desk.acknowledge(intervention_id, by=by)
 
     def _raise(self, message: str, record: ResponseRecord) -> None:
-        intervention = Intervention(
-            id=len(self.interventions) + 1,
-            cause=record.detection.cause.value,
-            message=message,
-            raised_at=self._sim_time,
-            response_id=record.id,
-            severity=record.row.severity,
-        )
-        record.intervention_id = intervention.id
-        self.interventions.append(intervention)
-        self._open.append(intervention)
         self.state = ResponderState.AWAITING_INTERVENTION
-        self._emit(
-            InterventionRaisedEvent,
-            intervention_id=intervention.id,
-            cause=intervention.cause,
-            message=message,
-        )
+        self.desk.request(message, record)
 
     def _fail(self, outcome: ResponseOutcome, message: str) -> None:
         """End the current response with `outcome` and ask a person instead."""
