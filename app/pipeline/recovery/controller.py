@@ -51,14 +51,10 @@ from app.pipeline.recovery.arbitration import DetectionQueue, priority, same_ano
 from app.pipeline.recovery.fmea import FmeaRow, FmeaTable, SolutionKind
 from app.pipeline.recovery.interventions import InterventionDesk
 from app.pipeline.recovery.memory import DetectionMemory
-from app.pipeline.recovery.outcome import SweepChecker
+from app.pipeline.recovery.outcome import SweepChecker, review_sweep
 from app.pipeline.recovery.records import Intervention, ResponseOutcome, ResponseRecord
 from app.pipeline.recovery.responders import Responder, ResponseContext, ResponseError
 from app.pipeline.recovery.responders.manual import TREE as AWAIT_TREE
-
-MAX_SWEEPS = 2
-"""Sweeps of one cable before a person is asked: the first, and one more when the check by
-sensing still sees the cable on the lane."""
 
 
 class RecoveryExecutor(Protocol):
@@ -533,44 +529,17 @@ class RecoveryController:
         """Check a finished sweep by sensing and remember where the cable lies. Returns False
         when it did not clear the lane: then another sweep has started, or after the last one
         a person is asked."""
-        expected = frozenset(
-            (int(r), int(c))
-            for r, c in record.details.get("expected_cable_cells", record.detection.cells)
-        )
-        lane = frozenset(record.detection.cells) - expected
-        check = self.sweep_checker.check(obs, lane)
-        attempt = int(record.details.get("attempt", 1))
-        record.details["attempt"] = attempt
-        record.details["outcome_check"] = check.to_dict()
-        entry = self.memory.match(record.detection) or self.memory.remember(record.detection)
-        # Dealt with: from now on routes keep off where the recovery expects it to lie and
-        # where it was seen now, and the executor drives at caution speed near it. Sensed there
-        # again later, it is avoided, not pushed again (firing again on it only repeated the
-        # push on a cable already against the wall: 25 identical recoveries measured).
-        self.memory.moved_to(entry, expected | check.cable_cells, self._sim_time)
-        if check.cleared is not False:
+        review = review_sweep(record, obs, self.sweep_checker, self.memory, self._sim_time)
+        if review.cleared:
             return True
-        cells = sorted(check.in_lane)
-        if attempt >= MAX_SWEEPS:
-            self._fail(
-                ResponseOutcome.FAILED,
-                f"The cable is still on cells {[list(c) for c in cells]} after {attempt} "
-                "sweeps: please move it, then acknowledge",
-            )
+        if review.again is None:
+            assert review.message is not None
+            self._fail(ResponseOutcome.FAILED, review.message)
             return False
         self._finish(ResponseOutcome.INCOMPLETE)
-        again = Detection(
-            cause=record.detection.cause,
-            cells=tuple(sorted(expected | check.cable_cells)),
-            evidence={"rule": "sweep_check", "attempt": attempt + 1, "in_lane": cells},
-            sim_time=obs.sim_time,
-            tick=obs.tick,
-            robot_cell=obs.cell,
-            anomaly_id=record.detection.anomaly_id,
-        )
-        self._record_detection(again, "responding", record.row, self.state.value)
-        self.memory.remember(again)
-        self._respond(again, record.row, obs, attempt=attempt + 1)
+        self._record_detection(review.again, "responding", record.row, self.state.value)
+        self.memory.remember(review.again)
+        self._respond(review.again, record.row, obs, attempt=review.attempt + 1)
         return False
 
     def _poll_intervention(self, obs: Observation) -> None:

@@ -5,17 +5,25 @@ inside the forward floor array's view (0.05-0.35 m ahead). One sweep of the arra
 it is now: raised points (the ridge sensor's rule) in cells the sweep was to free (the lane:
 the cells the cable was detected in and is not expected to lie in any more) mean it has not
 been pushed far enough. A robot without the array (the oracle mode reads no floor scan) cannot
-check, and says so.
+check, and says so. `review_sweep` turns one such check into what the recovery controller does
+next: done, one more sweep (up to `MAX_SWEEPS`), or a person asked.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 from app.maps import Cell, GridMap
-from app.pipeline.detection.base import Observation
+from app.pipeline.detection.base import Detection, Observation
 from app.pipeline.detection.floor import FloorProfile, WallProximity
 from app.pipeline.detection.ridges import RidgeSensor
+from app.pipeline.recovery.memory import DetectionMemory
+from app.pipeline.recovery.records import ResponseRecord
+
+MAX_SWEEPS = 2
+"""Sweeps of one cable before a person is asked: the first, and one more when the check by
+sensing still sees the cable on the lane."""
 
 
 @dataclass(frozen=True)
@@ -63,3 +71,69 @@ class SweepChecker:
                     cells.add(cell)
         found = frozenset(cells)
         return SweepCheck(sensed=True, cable_cells=found, in_lane=found & lane)
+
+
+class SweepCheckReader(Protocol):
+    """What `review_sweep` needs of a checker (`SweepChecker`; tests give a stub)."""
+
+    def check(self, obs: Observation, lane: frozenset[Cell]) -> SweepCheck: ...
+
+
+@dataclass(frozen=True)
+class SweepReview:
+    """What follows a finished sweep: done, one more sweep, or a person asked."""
+
+    cleared: bool
+    """The lane was seen clear, or could not be checked: the recovery succeeded."""
+    again: Detection | None = None
+    """Not cleared with sweeps left: the detection the next sweep answers."""
+    attempt: int = 1
+    """The sweep just checked (1 for the first)."""
+    message: str | None = None
+    """Not cleared after the last sweep: what the person is asked to do."""
+
+
+def review_sweep(
+    record: ResponseRecord,
+    obs: Observation,
+    checker: SweepCheckReader,
+    memory: DetectionMemory,
+    sim_time: float,
+) -> SweepReview:
+    """Check a finished sweep by sensing, note it in `record.details` and remember in `memory`
+    where the cable lies now."""
+    expected = frozenset(
+        (int(r), int(c))
+        for r, c in record.details.get("expected_cable_cells", record.detection.cells)
+    )
+    lane = frozenset(record.detection.cells) - expected
+    check = checker.check(obs, lane)
+    attempt = int(record.details.get("attempt", 1))
+    record.details["attempt"] = attempt
+    record.details["outcome_check"] = check.to_dict()
+    entry = memory.match(record.detection) or memory.remember(record.detection)
+    # Dealt with: from now on routes keep off where the recovery expects it to lie and
+    # where it was seen now, and the executor drives at caution speed near it. Sensed there
+    # again later, it is avoided, not pushed again (firing again on it only repeated the
+    # push on a cable already against the wall: 25 identical recoveries measured).
+    memory.moved_to(entry, expected | check.cable_cells, sim_time)
+    if check.cleared is not False:
+        return SweepReview(cleared=True, attempt=attempt)
+    cells = sorted(check.in_lane)
+    if attempt >= MAX_SWEEPS:
+        return SweepReview(
+            cleared=False,
+            attempt=attempt,
+            message=f"The cable is still on cells {[list(c) for c in cells]} after {attempt} "
+            "sweeps: please move it, then acknowledge",
+        )
+    again = Detection(
+        cause=record.detection.cause,
+        cells=tuple(sorted(expected | check.cable_cells)),
+        evidence={"rule": "sweep_check", "attempt": attempt + 1, "in_lane": cells},
+        sim_time=obs.sim_time,
+        tick=obs.tick,
+        robot_cell=obs.cell,
+        anomaly_id=record.detection.anomaly_id,
+    )
+    return SweepReview(cleared=False, again=again, attempt=attempt)
