@@ -252,6 +252,12 @@ def test_first_load_is_clean_and_builds_one_tool_per_kind(browser, base_url, kin
         legend = page.inner_text("#legend")
         for kind in kinds:
             assert (kind["label"].lower() in legend) == (kind["placement"] != "none")
+        # Nothing hidden shows: with no evaluation yet the Results card has no image frames.
+        shown_hidden = page.eval_on_selector_all(
+            "[hidden]", "els => els.filter(e => getComputedStyle(e).display !== 'none').length"
+        )
+        assert shown_hidden == 0
+        assert page.locator("#result-run-png").is_hidden()
     finally:
         page.close()
 
