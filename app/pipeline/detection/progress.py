@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from app.geometry import ROBOT_RADIUS_M
+from app.geometry import ROBOT_RADIUS_M, wrap_angle
 from app.maps import Cell, GridMap
 from app.pipeline.detection.base import Cause, Detection, Observation
 from app.pipeline.detection.floor import (
@@ -106,14 +106,7 @@ class ProgressChecker:
         if not len(points):
             return ()
         dx, dy = points[:, 0] - pose.x, points[:, 1] - pose.y
-        ahead = (
-            np.abs(
-                np.arctan2(
-                    np.sin(np.arctan2(dy, dx) - pose.yaw), np.cos(np.arctan2(dy, dx) - pose.yaw)
-                )
-            )
-            <= OBJECT_SECTOR_RAD
-        )
+        ahead = np.abs(wrap_angle(np.arctan2(dy, dx) - pose.yaw)) <= OBJECT_SECTOR_RAD
         close = np.hypot(dx, dy) <= self.radius_m + OBJECT_REACH_M
         cells = {grid.world_to_cell(float(x), float(y)) for x, y in points[ahead & close]}
         floor = sorted(c for c in cells if grid.is_reachable(c) and c not in (obs.cell, grid.dock))
