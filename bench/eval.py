@@ -6,8 +6,9 @@ against the 10-minute target.
 
     python bench/eval.py [--json] [--jobs N] [--maps A,B,...] [--out DIR]
 
---json makes the last stdout line {"wall_s": ..., "rows": [{"map", "mode", "anomaly",
-"success", "sim_time_s", "wall_time_s", "real_time_factor", ...}, ...]}.
+--json makes the last stdout line {"results": [{"map", "mode", "anomaly", "success",
+"sim_time_s", "wall_time_s", "real_time_factor", ...}, ...], "wall_s": ..., "out": ...,
+"rows": (the same list as "results")}.
 """
 
 from __future__ import annotations
@@ -56,7 +57,10 @@ def main() -> int:
     met = "met" if wall <= TARGET_WALL_S else "missed"
     print(f"wall {wall:.0f} s for {len(rows)} runs (target <= {TARGET_WALL_S:.0f} s: {met}); {out}")
     if args.json:
-        print(json.dumps({"wall_s": round(wall, 1), "out": str(out), "rows": rows}))
+        # "results" as every bench has; "rows" kept for scripts written against it.
+        print(
+            json.dumps({"results": rows, "wall_s": round(wall, 1), "out": str(out), "rows": rows})
+        )
     return code
 
 

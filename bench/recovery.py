@@ -150,10 +150,12 @@ def bench_one(job: tuple[str, str, str, bool]) -> dict:
     run = Run(scenario)
     if case == "flip_during_cable":
         hooked = False
-        while not run.finished:
-            run.tick()
-            hooked = hooked or knock_over_during_cable(run)
-        result = run.result().to_dict()
+
+        def hook(r: Run) -> None:
+            nonlocal hooked
+            hooked = hooked or knock_over_during_cable(r)
+
+        result = run.run_to_end(each_tick=hook).to_dict()
         if not hooked:
             result["failure_reason"] = "flip_never_landed"
             result["success"] = False

@@ -28,13 +28,14 @@ def run_case(job: dict[str, Any]) -> dict[str, Any]:
     recovering: list[bool] = []
     try:
         run = Run(Scenario.from_dict(job["scenario"], source=job.get("name", "scenario")))
-        while not run.finished:
-            run.tick()
-            if run.ticks % TRACE_EVERY_TICKS == 0 or run.finished:
-                pose = run.sim.true_pose()
+
+        def trace(r: Run) -> None:
+            if r.ticks % TRACE_EVERY_TICKS == 0 or r.finished:
+                pose = r.sim.true_pose()
                 path.append([round(pose.x, 3), round(pose.y, 3)])
-                recovering.append(run.executor.in_error_state)
-        result = run.result().to_dict()
+                recovering.append(r.executor.in_error_state)
+
+        result = run.run_to_end(each_tick=trace).to_dict()
         return {
             "key": job["key"],
             "result": result,

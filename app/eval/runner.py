@@ -55,9 +55,11 @@ class Evaluation:
     def run(self) -> list[dict[str, Any]]:
         (self.out_dir / "scenarios").mkdir(parents=True, exist_ok=True)
         try:
-            for case in self.cases:
-                if case.is_placement_run:
-                    self._submit(case, [], "")
+            # Largest maps first, and within a map the longest runs first: the pool takes jobs
+            # in order, so a long run submitted last would run alone at the end.
+            placement_runs = [c for c in self.cases if c.is_placement_run]
+            for case in sorted(placement_runs, key=lambda c: -self._grid(c.map).reachable_count):
+                self._submit(case, [], "")
             while len(self.rows) < len(self.cases):
                 self._show_progress()
                 outcome = self.backend.next_done(timeout=1.0)
@@ -91,6 +93,7 @@ class Evaluation:
     def _release(self, map_ref: str, repeat: int) -> None:
         placements = self.placements.get((map_ref, repeat))
         ready = [c for c in self._waiting if (c.map, c.repeat) == (map_ref, repeat)]
+        ready.sort(key=expected_cost, reverse=True)
         self._waiting = [c for c in self._waiting if c not in ready]
         for case in ready:
             anomalies, why = case_anomalies(case, placements)
@@ -212,6 +215,15 @@ def base_row(
         recoveries=len(recoveries),
     )
     return row
+
+
+_ANOMALY_COST = {"mixture": 4, "cable": 3, "doorway": 2, "flip": 1, "none": 0}
+
+
+def expected_cost(case: Case) -> tuple[bool, int]:
+    """A rough order of a case's wall time (only the submission order depends on it): runs with
+    the pipeline outlast those without, which stop at the first anomaly; cables cost most."""
+    return (case.mode != "off", _ANOMALY_COST.get(case.anomaly, 0))
 
 
 def hand_placements(map_ref: str) -> MapPlacements | None:

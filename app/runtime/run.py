@@ -193,6 +193,7 @@ class Run:
         self._wall_elapsed = 0.0
         self._finished_event = threading.Event()
         self._snapshots = SnapshotBuilder(self, wall_clock)
+        self._snapshot_each_tick = True
         self.snapshot: RunSnapshot = self._snapshots.build()
 
     # -- properties ------------------------------------------------------------------------
@@ -291,14 +292,27 @@ class Run:
         self,
         progress: Callable[[Run], None] | None = None,
         progress_every_s: float = 60.0,
+        each_tick: Callable[[Run], None] | None = None,
     ) -> RunResult:
-        """Headless: step on the caller's thread, flat out, until docked or failed."""
+        """Headless: step on the caller's thread, flat out, until docked or failed.
+
+        `progress` is called every `progress_every_s` of sim time with the snapshot current;
+        `each_tick` after every tick, without one (it reads the run itself)."""
         next_report = progress_every_s
-        while not self.finished:
-            self.tick()
-            if progress is not None and self.sim.sim_time >= next_report:
-                progress(self)
-                next_report += progress_every_s
+        # No other thread reads this run: build the snapshot only where the caller can look.
+        self._snapshot_each_tick = False
+        try:
+            while not self.finished:
+                self.tick()
+                if each_tick is not None:
+                    each_tick(self)
+                if progress is not None and self.sim.sim_time >= next_report:
+                    self._publish_snapshot()
+                    progress(self)
+                    next_report += progress_every_s
+        finally:
+            self._snapshot_each_tick = True
+            self._publish_snapshot()
         return self.result()
 
     def tick(self) -> None:
@@ -344,7 +358,8 @@ class Run:
         else:
             self._update_state()
         self._wall_elapsed += time.perf_counter() - t_wall
-        self._publish_snapshot()
+        if self._snapshot_each_tick:
+            self._publish_snapshot()
 
     def _begin(self) -> None:
         self.executor.start()
@@ -469,16 +484,20 @@ class Run:
         record = None
         if ctl is not None:
             record = next((r for r in ctl.responses if r.id == intervention.response_id), None)
-        if record is not None:
-            kind_name, _, sim_id = (record.detection.anomaly_id or "").partition(":")
-            kind = ANOMALY_KINDS.get(kind_name)
-            if (
-                kind is not None
-                and kind.removed_by_person
-                and record.detection.cause is Cause(kind.cause)
-                and sim_id.isdigit()
-            ):
-                self.remove_anomaly(int(sim_id))
+        if record is None:
+            return
+        kind_name, _, sim_id = (record.detection.anomaly_id or "").partition(":")
+        kind = ANOMALY_KINDS.get(kind_name)
+        if kind is not None:
+            if kind.removed_by_person and record.detection.cause is Cause(kind.cause):
+                if sim_id.isdigit():
+                    self.remove_anomaly(int(sim_id))
+            return
+        # A sensed detection names no anomaly: the person takes what they find where they
+        # were sent (the detection's cells and the robot's).
+        where = {tuple(c) for c in record.detection.cells} | {self._cell()}
+        for found in self.truth.within_reach(record.detection.cause, where):
+            self.remove_anomaly(found)
 
     # -- anomalies (commands; the work is LiveAnomalies') ------------------------------------
 

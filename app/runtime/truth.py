@@ -1,7 +1,8 @@
 """The ground-truth feed: where the anomalies really are, for the two readers allowed to know.
 
-Ground truth goes to the referee (to label a failure "stuck on a cable" rather than "stuck") and
-to the oracle detectors (the dissertation's fake detection, scenario `"detection": "oracle"`).
+Ground truth goes to the referee (to label a failure "stuck on a cable" rather than "stuck"), to
+the oracle detectors (the dissertation's fake detection, scenario `"detection": "oracle"`) and to
+the person who acknowledges a request for help (who sees the cable they are asked about).
 Each oracle pulls the anomalies of its cause from `GroundTruth.oracle_anomalies` inside its own
 `detect`, so it knows an anomaly's cells only when deciding whether to fire, and reports them
 only in the detection it fires. Nothing else in the pipeline reads the simulator's anomaly
@@ -11,11 +12,13 @@ for any other reader).
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from app.anomalies import ANOMALY_KINDS, KindContext
+from app.maps import Cell, cells_within
 from app.pipeline.detection.bank import DetectorBank
 from app.pipeline.detection.base import Cause
 from app.pipeline.detection.oracle import InjectedAnomaly
@@ -48,6 +51,7 @@ class GroundTruth:
         self._sim, self._ctx, self._schedule = sim, ctx, schedule
         self._told: list[InjectedAnomaly] | None = None
         self._told_vertices: dict[int, np.ndarray] = {}
+        self._moved_at: tuple[float, bool] | None = None
         if oracles is not None:
             for cause in {Cause(k.cause) for k in ANOMALY_KINDS.values()}:
                 oracle = oracles.oracle(cause)
@@ -70,6 +74,19 @@ class GroundTruth:
             for item, kind, verts in self._live()
         ]
 
+    def within_reach(self, cause: Cause, cells: Iterable[Cell]) -> list[int]:
+        """Sim ids of the anomalies of `cause` a person can carry away lying within one cell of
+        `cells` now: what a person asked for help there sees and takes (the run's
+        acknowledgement only, when the detection did not name the anomaly)."""
+        near = cells_within(set(cells), 1)
+        return [
+            int(item.sim_id or 0)
+            for item, kind, verts in self._live()
+            if kind.removed_by_person
+            and Cause(kind.cause) is cause
+            and near.intersection(kind.current_cells(self._ctx, item.entry, verts))
+        ]
+
     def changed(self) -> None:
         """An anomaly was added to or removed from the world: the next read recomputes."""
         self._told = None
@@ -90,12 +107,21 @@ class GroundTruth:
             anomalies.append(
                 InjectedAnomaly(f"{kind.name}:{item.sim_id}", Cause(kind.cause), cells)
             )
-        self._told = anomalies
+        self._told, self._moved_at = anomalies, None
         return anomalies
 
     def _moved(self) -> bool:
         if not self._told_vertices:
             return False
+        # Every oracle asks on every tick: compare the vertices once per sim time.
+        now = self._sim.sim_time
+        if self._moved_at is not None and self._moved_at[0] == now:
+            return self._moved_at[1]
+        moved = self._vertices_moved()
+        self._moved_at = (now, moved)
+        return moved
+
+    def _vertices_moved(self) -> bool:
         for active in self._sim.anomalies():
             old = self._told_vertices.get(active.id)
             if old is None or active.vertices is None or old.shape != active.vertices.shape:

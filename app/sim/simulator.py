@@ -350,11 +350,12 @@ class Simulator:
     # -- ground truth and extra sensors ------------------------------------------------------------
     def true_pose(self) -> Pose2D:
         """Ground-truth planar pose, from the current state (not the last step's kinematics)."""
-        q = self.data.qpos[self._ids.root_qpos : self._ids.root_qpos + 7]
-        w, x, y, z = (float(v) for v in q[3:7])
+        px, py, _, w, x, y, z = self.data.qpos[
+            self._ids.root_qpos : self._ids.root_qpos + 7
+        ].tolist()
         # Heading of the body x axis: stays meaningful when the robot lies on its back.
         yaw = math.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
-        return Pose2D(float(q[0]), float(q[1]), yaw)
+        return Pose2D(px, py, yaw)
 
     def position(self) -> np.ndarray:
         """World position (x, y, z) of the body origin (on the floor under the axle at rest)."""

@@ -1,8 +1,9 @@
 """The pipeline decides only from RobotIO readings, the map and its own memory.
 
 Whole scenarios (a threshold, a cable and a flip) run in both detection modes with the
-runtime's ground-truth feed replaced by one that raises when read by anything but the referee
-and, in oracle mode, the oracle detectors inside their `detect`; and with every simulator
+runtime's ground-truth feed replaced by one that raises when read by anything but the referee,
+in oracle mode the oracle detectors inside their `detect`, and the person acknowledging a
+request for help (who takes away the cable they were sent to); and with every simulator
 method that is not part of RobotIO raising when the pipeline calls it.
 """
 
@@ -14,6 +15,7 @@ import sys
 import pytest
 
 import app.runtime.run as run_module
+from app.pipeline.detection.base import Cause
 from app.pipeline.detection.oracle import OracleDetector
 from app.pipeline.robot_io import RobotIO
 from app.runtime import Run
@@ -68,6 +70,11 @@ class GuardedTruth(GroundTruth):
         self.reads["oracle"] += 1
         return super().oracle_anomalies()
 
+    def within_reach(self, cause, cells):
+        if sys._getframe(1).f_code is not Run._on_acknowledged.__code__:
+            raise LeakError(f"within_reach read by {sys._getframe(1).f_code.co_qualname}")
+        return super().within_reach(cause, cells)
+
 
 ROBOT_IO = {name for name in dir(RobotIO) if not name.startswith("_")}
 
@@ -111,6 +118,8 @@ def test_the_guard_catches_a_pipeline_reading_ground_truth(guarded, tmp_path):
         truth.oracle_anomalies()
     with pytest.raises(LeakError):
         truth.referee_cells()
+    with pytest.raises(LeakError):
+        truth.within_reach(Cause.CABLE, [(5, 7)])
     # A pipeline module calling the simulator beyond RobotIO.
     code = compile("sim.anomalies()", "app/pipeline/leak.py", "eval")
     with pytest.raises(LeakError):

@@ -128,19 +128,29 @@ def assert_flip_pre_empted(result: dict, cause: str) -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="open: the cable's end stays in the door cell (a push across pivots the cable about "
-    "it; one along the lane rides over it onto the ridge); the crossing meets it, "
-    "stuck_on_doorway",
+    reason="open: on this map the route to the sweep's push line crosses the thresholded door "
+    "cell beside the cable and strands there (high_centred, queued behind the sweep); the "
+    "person's help then sets the robot down on the ridge, stuck_on_doorway",
 )
 def test_a_cable_lying_through_a_thresholded_doorway_is_moved_before_the_crossing(map_path):
-    # Along the lane the route crosses by, from the door cell into the right room.
+    # Along the lane the route crosses by, from the door cell into the right room. The sweep
+    # reaches the cable's part in the room; its end in the door cell lies between the jambs,
+    # where no stroke reaches it, so the sweep asks a person before the door is crossed (with
+    # that end left there, the crossing met cable and ridge together and stranded).
     cable = {"type": "cable", "cells": [[3, 5], [3, 6], [3, 7]]}
     result = run_case(map_path, [{"type": "doorway", "cell": DOOR}, cable])
     assert_success(result)
     moves, crossings = records(result, "cable"), records(result, "doorway_boundary")
     assert moves and crossings
     assert moves[0]["started_at"] < crossings[0]["started_at"]
-    assert all(r["outcome"] == "succeeded" for r in moves + crossings)
+    assert all(r["outcome"] == "succeeded" for r in crossings)
+    asked = [i for i in result["interventions"] if i["cause"] == "cable"]
+    for move in moves:
+        if move["outcome"] != "succeeded":
+            assert move["intervention_id"] in [i["id"] for i in asked]
+    if asked:
+        assert "doorway" in asked[0]["message"]
+        assert asked[0]["acked_at"] <= crossings[0]["started_at"]
 
 
 def test_a_flip_during_a_cable_recovery_pre_empts_it_and_the_cable_is_moved_afterwards(map_path):

@@ -26,7 +26,7 @@ function of a `TreeSpec`. Instructions with `cleans=False` do not add to the cle
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Collection, Mapping
+from collections.abc import Callable, Collection, Mapping, Sequence
 from enum import StrEnum
 
 import py_trees
@@ -202,8 +202,12 @@ class Executor:
     @property
     def instructions(self) -> list[Instruction]:
         """The coverage route's instructions (empty before the first plan)."""
+        return list(self._route())
+
+    def _route(self) -> Sequence[Instruction]:
+        """The blackboard's instruction list itself, not a copy: for reading every tick."""
         bb = self._coverage_bb
-        return list(bb.get(keys.INSTRUCTIONS)) if bb.exists(keys.INSTRUCTIONS) else []
+        return bb.get(keys.INSTRUCTIONS) if bb.exists(keys.INSTRUCTIONS) else ()
 
     @property
     def cursor(self) -> int:
@@ -253,7 +257,7 @@ class Executor:
         tip = self._coverage_root.tip()
         if tip is not None and tip.name == "return_to_dock":
             return True
-        return bool(self.instructions) and self.grid.reachable_count <= len(self.cleaned)
+        return bool(self._route()) and self.grid.reachable_count <= len(self.cleaned)
 
     def planned_cells(self, count: int = 3) -> list[Cell]:
         """The next cells the coverage tree will drive to, nearest first, at most `count`.
@@ -277,12 +281,15 @@ class Executor:
         after = self.cursor
         if following and goal is not None:
             passed = self.motion.progress.waypoints_passed
-            cells.extend(goal.waypoints[passed:])
+            # One more than `count`: the robot's own cell may lead and be dropped.
+            cells.extend(goal.waypoints[passed : passed + count + 1])
             if tip is not None and tip.name == "return_to_dock":
-                after = len(self.instructions)
+                after = len(self._route())
             else:
                 after = goal.first + goal.count
-        for ins in self.instructions[after:]:
+        route = self._route()
+        for k in range(after, len(route)):
+            ins = route[k]
             if len(cells) >= count + 1 or ins.kind is not InstructionKind.MOVE:
                 break
             if ins.cell is not None:

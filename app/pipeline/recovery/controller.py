@@ -35,7 +35,7 @@ from typing import Any, Protocol
 
 from py_trees.common import Status
 
-from app.maps import Cell, GridMap
+from app.maps import Cell, GridMap, find_doorways
 from app.pipeline.behaviour.instructions import Instruction
 from app.pipeline.control.follower import DriveStall
 from app.pipeline.detection.bank import DetectorBank
@@ -150,6 +150,7 @@ class RecoveryController:
         self._queue = DetectionQueue()
         self._detection_entries: dict[int, dict[str, Any]] = {}
         self.sweep_checker = SweepChecker(grid)
+        self._doorway_cells = frozenset(c for d in find_doorways(grid) for c in d.cells)
         self.memory = DetectionMemory()
         """Every anomaly detected so far, where it was sensed, and what was done about it."""
         self.desk = InterventionDesk(
@@ -533,7 +534,14 @@ class RecoveryController:
         """Check a finished sweep by sensing and remember where the cable lies. Returns False
         when it did not clear the lane: then another sweep has started, or after the last one
         a person is asked."""
-        review = review_sweep(record, obs, self.sweep_checker, self.memory, self._sim_time)
+        review = review_sweep(
+            record,
+            obs,
+            self.sweep_checker,
+            self.memory,
+            self._sim_time,
+            doorway_cells=self._doorway_cells,
+        )
         if review.cleared:
             return True
         if review.again is None:

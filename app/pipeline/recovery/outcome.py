@@ -99,9 +99,11 @@ def review_sweep(
     checker: SweepCheckReader,
     memory: DetectionMemory,
     sim_time: float,
+    doorway_cells: frozenset[Cell] = frozenset(),
 ) -> SweepReview:
     """Check a finished sweep by sensing, note it in `record.details` and remember in `memory`
-    where the cable lies now."""
+    where the cable lies now. A cable the sweep is expected to have left in one of
+    `doorway_cells` (the robot's map's doorways) goes to a person at once."""
     expected = frozenset(
         (int(r), int(c))
         for r, c in record.details.get("expected_cable_cells", record.detection.cells)
@@ -117,6 +119,17 @@ def review_sweep(
     # again later, it is avoided, not pushed again (firing again on it only repeated the
     # push on a cable already against the wall: 25 identical recoveries measured).
     memory.moved_to(entry, expected | check.cable_cells, sim_time)
+    in_doorway = sorted(expected & doorway_cells)
+    if in_doorway:
+        # The sweep pushed what it could reach: the part in the doorway lies between the jambs,
+        # where no stroke reaches it, and crossing there meets it (on a threshold, the pair
+        # strands the robot). A person moves it before the door is crossed.
+        return SweepReview(
+            cleared=False,
+            attempt=attempt,
+            message=f"The cable still lies in the doorway at cells "
+            f"{[list(c) for c in in_doorway]}: please move it, then acknowledge",
+        )
     if check.cleared is not False:
         return SweepReview(cleared=True, attempt=attempt)
     cells = sorted(check.in_lane)
