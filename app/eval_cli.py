@@ -82,12 +82,13 @@ def main(args: argparse.Namespace) -> int:
     settings = Settings()
     out = Path(args.out) if args.out else settings.data_dir / time.strftime("eval-%Y%m%d-%H%M%S")
     try:
-        backend = make_backend(args.backend, args.jobs or default_jobs())
+        jobs = args.jobs or default_jobs()
+        backend = make_backend(args.backend, jobs)
     except BackendError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     recorder = RowRecorder(out, grids, settings, plots=not args.no_plots, store=not args.no_store)
-    evaluation = Evaluation(cases, out, backend, on_row=recorder)
+    evaluation = Evaluation(cases, out, backend, on_row=recorder, in_flight=jobs)
     rows = evaluation.run()
     recorder.close(rows)
     ok = sum(bool(r["success"]) for r in rows)

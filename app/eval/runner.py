@@ -9,6 +9,7 @@ could not be placed, built or stepped is a row with its reason.
 
 from __future__ import annotations
 
+import itertools
 import json
 import random
 import sys
@@ -42,10 +43,15 @@ class Evaluation:
     rows: list[dict[str, Any]] = field(default_factory=list)
     placements: dict[tuple[str, int], MapPlacements | None] = field(default_factory=dict)
     interrupted: bool = False
+    in_flight: int | None = None
+    """At most this many runs on the backend at once (its workers), the rest held here and
+    handed out longest first; None: every run is submitted as soon as it is ready."""
 
     def __post_init__(self) -> None:
         self._grids: dict[str, GridMap] = {}
         self._jobs: dict[str, Case] = {}
+        self._held: list[tuple[float, int, dict[str, Any]]] = []
+        self._order = itertools.count()
         self._scenario_files: dict[str, Path] = {}
         self._notes: dict[str, str] = {}
         self._waiting = [c for c in self.cases if not c.is_placement_run]
@@ -55,11 +61,11 @@ class Evaluation:
     def run(self) -> list[dict[str, Any]]:
         (self.out_dir / "scenarios").mkdir(parents=True, exist_ok=True)
         try:
-            # Largest maps first, and within a map the longest runs first: the pool takes jobs
-            # in order, so a long run submitted last would run alone at the end.
-            placement_runs = [c for c in self.cases if c.is_placement_run]
-            for case in sorted(placement_runs, key=lambda c: -self._grid(c.map).reachable_count):
-                self._submit(case, [], "")
+            # The longest runs first (a long run started last would run alone at the end):
+            # runs are held until a worker is free, then the longest ready one goes.
+            for case in self.cases:
+                if case.is_placement_run:
+                    self._submit(case, [], "")
             while len(self.rows) < len(self.cases):
                 self._show_progress()
                 outcome = self.backend.next_done(timeout=1.0)
@@ -88,12 +94,22 @@ class Evaluation:
         write_json(path, scenario)
         self._scenario_files[stem] = path
         self._jobs[stem] = case
-        self.backend.submit({"key": stem, "name": str(path), "scenario": scenario})
+        job = {"key": stem, "name": str(path), "scenario": scenario}
+        cost = expected_cost(case, self._grid(case.map).reachable_count)
+        self._held.append((cost, -next(self._order), job))  # ties: the earliest first
+        self._pump()
+
+    def _pump(self) -> None:
+        running = len(self._jobs) - len(self._held)
+        while self._held and (self.in_flight is None or running < self.in_flight):
+            best = max(range(len(self._held)), key=lambda i: self._held[i][:2])
+            _, _, job = self._held.pop(best)
+            self.backend.submit(job)
+            running += 1
 
     def _release(self, map_ref: str, repeat: int) -> None:
         placements = self.placements.get((map_ref, repeat))
         ready = [c for c in self._waiting if (c.map, c.repeat) == (map_ref, repeat)]
-        ready.sort(key=expected_cost, reverse=True)
         self._waiting = [c for c in self._waiting if c not in ready]
         for case in ready:
             anomalies, why = case_anomalies(case, placements)
@@ -116,6 +132,7 @@ class Evaluation:
         if case.is_placement_run and (case.map, case.repeat) not in self.placements:
             self.placements[(case.map, case.repeat)] = self._place(case, outcome)
             self._release(case.map, case.repeat)
+        self._pump()
         self._add_row(case, outcome, error=outcome.get("error"))
 
     def _place(self, case: Case, outcome: dict[str, Any]) -> MapPlacements | None:
@@ -217,13 +234,19 @@ def base_row(
     return row
 
 
-_ANOMALY_COST = {"mixture": 4, "cable": 3, "doorway": 2, "flip": 1, "none": 0}
+_WALL_PER_CELL = {
+    "off": {"none": 1.0, "flip": 0.05, "doorway": 0.6, "cable": 0.15, "mixture": 0.05},
+    "on": {"none": 1.0, "flip": 1.05, "doorway": 1.1, "cable": 2.6, "mixture": 2.8},
+}
+"""Wall time per reachable cell relative to a no-anomaly run, roughly as measured: without the
+pipeline a run stops at its first anomaly (a threshold met late); a cable's recovery pushes a
+flexible body, the slowest physics there is."""
 
 
-def expected_cost(case: Case) -> tuple[bool, int]:
-    """A rough order of a case's wall time (only the submission order depends on it): runs with
-    the pipeline outlast those without, which stop at the first anomaly; cables cost most."""
-    return (case.mode != "off", _ANOMALY_COST.get(case.anomaly, 0))
+def expected_cost(case: Case, cells: int) -> float:
+    """A rough guess of a run's wall time; only the order runs are handed out in depends on it."""
+    table = _WALL_PER_CELL["off" if case.mode == "off" else "on"]
+    return table.get(case.anomaly, 1.0) * cells
 
 
 def hand_placements(map_ref: str) -> MapPlacements | None:

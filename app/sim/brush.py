@@ -25,6 +25,16 @@ from app.sim.builders import AnomalyRecord
 
 BRUSH_CHECK_STEPS = 5
 """While a cable is present the brush is checked every 10 ms (3 mm of travel at cruise)."""
+
+NEAR_M = 0.5
+"""Further than this from the robot's centre, no cable vertex can touch the brush within one
+control tick (the brush lies within 0.16 m of the centre, a cable's surface within 6 cm of a
+vertex, and neither moves half a metre in 50 ms): the brush goes unchecked, which leaves the
+trajectory as it was (checks only read the state)."""
+
+FAR_CHECK_STEPS = 25
+"""With no cable within `NEAR_M`, the brush is looked at again after this many steps (50 ms)."""
+
 JAM_REARM_S = 0.5
 """After a release the brush ignores cables until it has been clear of them this long."""
 
@@ -55,6 +65,29 @@ class BrushJam:
     def watching(self, records: Mapping[int, AnomalyRecord]) -> bool:
         """Whether the brush needs checking: not jammed, and a cable is present."""
         return not self.jammed and any(r.flex_name is not None for r in records.values())
+
+    @staticmethod
+    def cable_near(
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        flex_ids: list[int],
+        centre: np.ndarray,
+        radius: float = NEAR_M,
+    ) -> bool:
+        """Whether any cable vertex lies within `radius` of `centre` (x, y)."""
+        for flex in flex_ids:
+            adr, num = int(model.flex_vertadr[flex]), int(model.flex_vertnum[flex])
+            xy = data.flexvert_xpos[adr : adr + num, :2] - centre[:2]
+            if float(np.min(np.einsum("ij,ij->i", xy, xy))) <= radius * radius:
+                return True
+        return False
+
+    def clear_for(self, steps: int) -> None:
+        """`steps` passed with no cable anywhere near the brush (the re-arm wait counts on)."""
+        if self.rearm_clear_steps is not None:
+            self.rearm_clear_steps += steps
+            if self.rearm_clear_steps * self.timestep >= JAM_REARM_S:
+                self.rearm_clear_steps = None
 
     def cable_under_brush(
         self, data: mujoco.MjData, ids: BrushIds, records: Mapping[int, AnomalyRecord]

@@ -34,7 +34,7 @@ from app.pipeline.robot_io import Contacts, FloorScan, ImuReading, LidarScan, Mo
 from app.sim import builders
 from app.sim import constants as names
 from app.sim.anomalies import ActiveAnomaly, AnomalySpec
-from app.sim.brush import BRUSH_CHECK_STEPS, BrushJam
+from app.sim.brush import BRUSH_CHECK_STEPS, FAR_CHECK_STEPS, BrushJam
 from app.sim.robot import VacuumParams, add_vacuum
 from app.sim.sensors import FloorRanger, FloorRangerConfig, Lidar, PoseError, brush_load
 from app.sim.world import WallBox, add_world, wall_boxes
@@ -330,13 +330,20 @@ class Simulator:
             if flip_ends:
                 chunk = min(chunk, max(1, min(flip_ends) - self._steps))
             watch_brush = self._brush.watching(self._records)
-            if watch_brush:
+            far = watch_brush and not self._brush.cable_near(
+                self.model, self.data, self._flex_ids(), self.data.xpos[self._ids.robot_body]
+            )
+            if far:
+                chunk = min(chunk, FAR_CHECK_STEPS)
+            elif watch_brush:
                 chunk = min(chunk, BRUSH_CHECK_STEPS)
             self._advance(chunk)
             remaining -= chunk
             if flip_ends:
                 self._update_flips()
-            if watch_brush:
+            if far:
+                self._brush.clear_for(chunk)
+            elif watch_brush:
                 self._brush.check(
                     self.model,
                     self.data,
@@ -536,6 +543,9 @@ class Simulator:
                     self._floor_scan = self._sweep_floor()
                 self._pose_error.advance()
 
+    def _flex_ids(self) -> list[int]:
+        return [self._ids.flexes[r.flex_name] for r in self._records.values() if r.flex_name]
+
     def _sweep_floor(self) -> FloorScan:
         # After mj_step the kinematics (xpos, flex vertices) are those the step started from,
         # one step behind qpos; the sweep uses them throughout, as the IMU's reading does.
@@ -543,7 +553,7 @@ class Simulator:
             self.model,
             self.data,
             self._ids.robot_body,
-            [self._ids.flexes[r.flex_name] for r in self._records.values() if r.flex_name],
+            self._flex_ids(),
             self.sim_time,
         )
 
