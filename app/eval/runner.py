@@ -9,6 +9,7 @@ could not be placed, built or stepped is a row with its reason.
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import json
 import random
@@ -52,6 +53,8 @@ class Evaluation:
         self._jobs: dict[str, Case] = {}
         self._held: list[tuple[float, int, dict[str, Any]]] = []
         self._order = itertools.count()
+        self._rank = {c.file_stem(): i for i, c in enumerate(self.cases)}
+        self._ranks: list[int] = []
         self._scenario_files: dict[str, Path] = {}
         self._notes: dict[str, str] = {}
         self._waiting = [c for c in self.cases if not c.is_placement_run]
@@ -155,7 +158,12 @@ class Evaluation:
         row["note"] = self._notes.get(stem, "")
         scenario = self._scenario_files.get(stem)
         row["scenario"] = str(scenario.relative_to(self.out_dir)) if scenario else None
-        self.rows.append(row)
+        # Rows in the matrix's order, whatever order the runs finish in (tables.md puts the
+        # maps in the order they first appear).
+        rank = self._rank[stem]
+        at = bisect.bisect(self._ranks, rank)
+        self._ranks.insert(at, rank)
+        self.rows.insert(at, row)
         add_overheads(self.rows)
         if self.on_row is not None and outcome is not None:
             try:

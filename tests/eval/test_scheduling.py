@@ -51,3 +51,13 @@ def test_runs_are_held_until_a_worker_is_free_then_the_longest_goes(tmp_path):
     first = max(later, key=lambda c: expected_cost(c, 417))
     assert backend.submitted[2] == first.file_stem() and first.anomaly == "cable"
     assert len(backend.submitted) == 3
+
+
+def test_rows_keep_the_matrix_order_whatever_order_runs_finish_in(tmp_path):
+    cases = build_matrix(["custom_house"], ["oracle"])
+    evaluation = Evaluation(cases, tmp_path, RecordingBackend(), progress=None, in_flight=2)
+    for case in reversed(cases):
+        evaluation._add_row(case, None, error="not run")
+    assert [(r["mode"], r["anomaly"]) for r in evaluation.rows] == [
+        (c.mode, c.anomaly) for c in cases
+    ]
