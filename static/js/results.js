@@ -49,9 +49,11 @@ function rowLine(name, row) {
       clearLog();
     }
   });
+  // The button leads the row: the table scrolls sideways in the narrow card.
   const tr = el(
     "tr",
     { className: row.success ? "ok" : "failed", title: row.note || "" },
+    el("td", {}, run),
     el("td", { textContent: row.map }),
     el("td", { textContent: row.mode }),
     el("td", { textContent: row.anomaly }),
@@ -59,7 +61,6 @@ function rowLine(name, row) {
     el("td", { textContent: seconds(row.sim_time_s) }),
     el("td", { textContent: `${(100 * (row.coverage || 0)).toFixed(1)}` }),
     el("td", { textContent: seconds(row.overhead_per_cell_s) }),
-    el("td", {}, run),
   );
   if (row.plot) tr.addEventListener("click", () => showImage("result-run-png", `${filesOf(name)}/${row.plot}`));
   return tr;
@@ -72,7 +73,7 @@ async function showEvaluation(name) {
   const head = el(
     "tr",
     {},
-    ...["map", "mode", "anomaly", "success", "sim s", "cov %", "s/cell", ""].map((t) => el("th", { textContent: t })),
+    ...["", "map", "mode", "anomaly", "success", "sim s", "cov %", "s/cell"].map((t) => el("th", { textContent: t })),
   );
   $("result-rows").replaceChildren(el("thead", {}, head), el("tbody", {}, ...detail.rows.map((r) => rowLine(name, r))));
   $("result-run-png").hidden = true;

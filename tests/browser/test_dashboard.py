@@ -25,6 +25,8 @@ import shutil
 import httpx
 import pytest
 
+from app.__main__ import main as app_main
+
 playwright = pytest.importorskip("playwright.sync_api")
 
 CHROMIUM = "/usr/bin/chromium"
@@ -547,3 +549,58 @@ def test_the_3d_view_on_loopback_is_not_framed_for_another_machine(
         assert page.locator("#viser").get_attribute("src") is None
         assert watch.problems == []
         page.close()
+
+
+ONE_ROOM = """
+########
+#......#
+#......#
+#.D....#
+########
+"""
+
+
+def test_the_results_view_shows_an_evaluation_and_runs_a_row_live(
+    browser, serve, settings_for_tests, tmp_path
+):
+    map_path = tmp_path / "one_room.txt"
+    map_path.write_text(ONE_ROOM)
+    data = tmp_path / "data"
+    argv = ["eval", "--maps", str(map_path), "--out", str(data / "eval-test"), "--jobs", "2"]
+    assert app_main([*argv, "--only", "off:none,on:none", "--no-store"]) == 0
+    # The server serves the evaluation's map (its own path as the operator gave it), so the
+    # row's scenario can run on it.
+    settings = settings_for_tests(data_dir=data, map=str(map_path), viewer=True, scene_hz=4.0)
+    with serve(settings) as base:
+        page, watch = open_dashboard(browser, base)
+        try:
+            page.wait_for_function(
+                "document.querySelectorAll('#result-rows tbody tr').length === 2", timeout=20000
+            )
+            assert "eval-test: 2/2 ok" in page.inner_text("#result-select")
+            assert page.locator("#result-empty").is_hidden()
+            rows = page.eval_on_selector_all(
+                "#result-rows tbody tr", "trs => trs.map(tr => tr.innerText)"
+            )
+            assert [r.split("\t")[1:4] for r in rows] == [
+                ["one_room", "off", "none"],
+                ["one_room", "on", "none"],
+            ]
+            page.wait_for_function(
+                "document.querySelector('#result-summary').naturalWidth > 0", timeout=20000
+            )
+            assert "Table 6.1" in page.text_content("#result-tables")
+            # A row's own PNG on a click, then the row again live.
+            page.click("#result-rows tbody tr:nth-child(2) td:nth-child(2)")
+            page.wait_for_function(
+                "document.querySelector('#result-run-png').naturalWidth > 0", timeout=20000
+            )
+            page.select_option("#speed-select", "1")  # slow enough to see it cleaning
+            page.click("#result-rows tbody tr:nth-child(2) button")
+            wait_state(page, "cleaning", timeout=20000)
+            current = httpx.get(f"{base}/api/runs/current").json()
+            assert current["map_name"] == "one_room"
+            assert watch.problems == []
+        finally:
+            httpx.post(f"{base}/api/runs/current/stop", timeout=30)
+            page.close()
