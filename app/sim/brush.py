@@ -85,9 +85,14 @@ class BrushJam:
     def clear_for(self, steps: int) -> None:
         """`steps` passed with no cable anywhere near the brush (the re-arm wait counts on)."""
         if self.rearm_clear_steps is not None:
-            self.rearm_clear_steps += steps
-            if self.rearm_clear_steps * self.timestep >= JAM_REARM_S:
-                self.rearm_clear_steps = None
+            self._count_rearm(touching=False, steps=steps)
+
+    def _count_rearm(self, *, touching: bool, steps: int) -> None:
+        """Released: wait until the brush has been clear of every cable for a while."""
+        assert self.rearm_clear_steps is not None
+        self.rearm_clear_steps = 0 if touching else self.rearm_clear_steps + steps
+        if self.rearm_clear_steps * self.timestep >= JAM_REARM_S:
+            self.rearm_clear_steps = None
 
     def cable_under_brush(
         self, data: mujoco.MjData, ids: BrushIds, records: Mapping[int, AnomalyRecord]
@@ -124,10 +129,7 @@ class BrushJam:
         cable = self.cable_under_brush(data, ids, records)
         touching = cable is not None
         if self.rearm_clear_steps is not None:
-            # Released: wait until the brush has been clear of every cable for a while.
-            self.rearm_clear_steps = 0 if touching else self.rearm_clear_steps + chunk
-            if self.rearm_clear_steps * self.timestep >= JAM_REARM_S:
-                self.rearm_clear_steps = None
+            self._count_rearm(touching=touching, steps=chunk)
             return
         if not touching:
             return

@@ -278,16 +278,16 @@ class Executor:
         tip = self._coverage_root.tip()
         goal = tip.goal if isinstance(tip, GoTo) and tip.status is Status.RUNNING else None
         following = goal is not None and goal.is_path and self.motion.active
+        route = self._route()
         after = self.cursor
         if following and goal is not None:
             passed = self.motion.progress.waypoints_passed
             # One more than `count`: the robot's own cell may lead and be dropped.
             cells.extend(goal.waypoints[passed : passed + count + 1])
             if tip is not None and tip.name == "return_to_dock":
-                after = len(self._route())
+                after = len(route)
             else:
                 after = goal.first + goal.count
-        route = self._route()
         for k in range(after, len(route)):
             ins = route[k]
             if len(cells) >= count + 1 or ins.kind is not InstructionKind.MOVE:
