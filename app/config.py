@@ -78,6 +78,11 @@ class Settings(BaseSettings):
     store_queue: int = Field(10_000, ge=1)
     """Events waiting for the history's writer before new ones are dropped (and counted)."""
 
+    run_process: bool = True
+    """Step each run in a process of its own (`app.runtime.process`), so the simulation and
+    the web side do not share one interpreter's lock. False steps it on a thread of the
+    server's process (tests that patch the run's code in their own process need that)."""
+
     max_anomalies: int = Field(20, ge=1, le=1000)
     """Most anomalies a run holds in the world at once (placing one more answers 409)."""
     max_ws_clients: int = Field(50, ge=1, le=10_000)

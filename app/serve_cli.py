@@ -9,6 +9,8 @@ stops the run owner, viser and uvicorn within about two seconds and exits with s
 from __future__ import annotations
 
 import argparse
+import gc
+import importlib
 import logging
 import sys
 
@@ -156,11 +158,19 @@ def run(args: argparse.Namespace) -> int:
     from app.api.app import create_app
 
     configure_logging()
+    server = create_app(settings)
+    if settings.viewer:
+        importlib.import_module("app.view")  # now, so that the freeze below covers viser too
+    # Everything made so far lives as long as the server. A full collection walked it all and
+    # held the interpreter's lock for 120-170 ms, ~9 times in 40 s under load: every request
+    # in flight waited (bench/load.py). Frozen, a full collection walks only what came later.
+    gc.collect()
+    gc.freeze()
     print(f"dashboard: http://{settings.host}:{settings.port}/  (API docs at /docs)")
     # A short graceful timeout: open websockets must not hold Ctrl-C past ~2 s. No log config
     # of uvicorn's own: its records go through the bounded root handler.
     uvicorn.run(
-        create_app(settings),
+        server,
         host=settings.host,
         port=settings.port,
         log_level="warning",

@@ -29,6 +29,10 @@ class PlacementError(ValueError):
         super().__init__(message)
         self.field = field
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Raised in a run's own process and answered in the server's: rebuilt from its fields.
+        return (type(self), (self.args[0], self.field))
+
 
 @dataclass(frozen=True)
 class AnomalyEntry:

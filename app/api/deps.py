@@ -10,11 +10,13 @@ from app.api.service import RunService
 from app.config import Settings
 
 
-def get_service(request: Request) -> RunService:
+# Async, so FastAPI resolves them on the event loop: a sync dependency costs each request a
+# hop to the thread pool and back (and a wait for the interpreter's lock on each side).
+async def get_service(request: Request) -> RunService:
     return request.app.state.service
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 

@@ -9,8 +9,12 @@ from app.api import convert
 from app.api import schemas as s
 from app.config import Speed
 from app.runtime import Run, RunSnapshot, RunState
+from app.runtime.process import RunProcess
 from app.scenario import Scenario
 from app.store import RunStore
+
+LiveRun = Run | RunProcess
+"""A run the server steps: on a thread of its own process, or in a process of its own."""
 
 
 @dataclass
@@ -20,7 +24,7 @@ class RunRecord:
     id: str
     request: s.RunRequest
     scenario: Scenario
-    run: Run
+    run: LiveRun
     speed: Speed
     started_at: float
     ended_at: float | None = None

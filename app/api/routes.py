@@ -1,8 +1,10 @@
 """REST routes: each validates its input, calls one method of the run service, returns a schema.
 
 Handlers are plain `def` functions: FastAPI runs them in its thread pool, where blocking on the
-run owner's answer (a future) does not stall the event loop that serves the websockets. Each
-route lists in OpenAPI every 4xx it can answer, the request guards' (app.api.security) too.
+run owner's answer (a future) or on the history's file does not stall the event loop that
+serves the websockets. The few that only read the current snapshot, taking no lock, are
+`async def` and answer on the loop, without the hop to a thread and back. Each route lists in
+OpenAPI every 4xx it can answer, the request guards' (app.api.security) too.
 """
 
 from __future__ import annotations
@@ -65,7 +67,7 @@ def _errors(*codes: int, write: bool = False, public: bool = False) -> dict:
 
 
 @router.get("/health", response_model=s.Health, tags=["meta"], responses=_errors(public=True))
-def health(request: Request, service: ServiceDep, settings: SettingsDep) -> s.Health:
+async def health(request: Request, service: ServiceDep, settings: SettingsDep) -> s.Health:
     view = getattr(request.app.state, "view", None)
     run_id, state = service.current_state()
     return s.Health(
@@ -85,7 +87,7 @@ def maps(service: ServiceDep) -> list[s.MapInfo]:
 
 
 @router.get("/fmea", response_model=list[s.FmeaRow], tags=["meta"], responses=_errors())
-def fmea(service: ServiceDep) -> list[s.FmeaRow]:
+async def fmea(service: ServiceDep) -> list[s.FmeaRow]:
     return service.fmea()
 
 
@@ -199,7 +201,7 @@ def list_runs(
 @router.get(
     "/runs/current", response_model=s.RunSnapshot, tags=["current run"], responses=_errors(409)
 )
-def current_run(service: ServiceDep) -> s.RunSnapshot:
+async def current_run(service: ServiceDep) -> s.RunSnapshot:
     return service.snapshot()
 
 
@@ -297,14 +299,14 @@ def inject_detection(body: s.DetectionRequest, service: ServiceDep) -> s.Detecti
     tags=["current run"],
     responses=_errors(409),
 )
-def interventions(service: ServiceDep) -> list[s.InterventionInfo]:
+async def interventions(service: ServiceDep) -> list[s.InterventionInfo]:
     return service.interventions()
 
 
 @router.get(
     "/runs/current/tree", response_model=s.TreeInfo, tags=["current run"], responses=_errors(409)
 )
-def tree(service: ServiceDep) -> s.TreeInfo:
+async def tree(service: ServiceDep) -> s.TreeInfo:
     return service.tree()
 
 

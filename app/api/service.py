@@ -29,6 +29,7 @@ from app.api import convert
 from app.api import schemas as s
 from app.api.errors import FIELD_CHARS, InvalidInput, NotFound, WrongState
 from app.api.live import (
+    LiveRun,
     RunRecord,
     api_state,
     save_event,
@@ -59,6 +60,7 @@ from app.runtime import (
     RunState,
 )
 from app.runtime.build import load_run_fmea, tree_responders
+from app.runtime.process import RunProcess, warm_up
 from app.scenario import Scenario, ScenarioError
 from app.store import FILE_NAME, RunStore, StoreError
 from app.view import SceneFrame, frame_from_snapshot
@@ -97,6 +99,8 @@ class RunService:
         # name a client could give for it too.
         self.default_map = self._maps.default().name
         self.fmea_table()
+        if self.settings.run_process:
+            warm_up()
 
     def close(self) -> None:
         """Stop the current run's owner thread (called by the app's lifespan on shutdown)."""
@@ -135,6 +139,9 @@ class RunService:
         """The FMEA table, loaded once (by `start`): the one source for the API and for every
         run this service starts. The table last edited through the API when the run history
         holds one, else the file of `settings.fmea_path`. Raises FmeaError when unusable."""
+        table = self._fmea  # once loaded, read without the lock (event-loop handlers call this)
+        if table is not None:
+            return table
         with self._lock:
             if self._fmea is None:
                 stored = self._stored_fmea()  # a table of no rows is one too: not `or`
@@ -312,17 +319,28 @@ class RunService:
         return self._launch(request, data)
 
     def _launch(self, request: s.RunRequest, scenario_dict: dict[str, Any]) -> s.RunSummary:
-        grid, _ = self._grid(scenario_dict["map"])
+        grid, doorways = self._grid(scenario_dict["map"])
         try:
             scenario = Scenario.from_dict(scenario_dict)
             table = self.fmea_table() if request.pipeline else None
-            run = Run(
-                scenario,
-                grid=grid,
-                bus=self.bus,
-                fmea=table,
-                max_anomalies=self.settings.max_anomalies,
-            )
+            run: LiveRun
+            if self.settings.run_process:
+                run = RunProcess(
+                    scenario,
+                    grid=grid,
+                    doorways=doorways,
+                    bus=self.bus,
+                    fmea=table,
+                    max_anomalies=self.settings.max_anomalies,
+                )
+            else:
+                run = Run(
+                    scenario,
+                    grid=grid,
+                    bus=self.bus,
+                    fmea=table,
+                    max_anomalies=self.settings.max_anomalies,
+                )
         except ScenarioError as exc:
             field_name = "planner" if "planner" in str(exc) else None
             raise InvalidInput(str(exc), field=field_name) from None

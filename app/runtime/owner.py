@@ -35,6 +35,8 @@ class CommandQueue:
         self._handlers: dict[str, CommandHandler] = {}
         self._lock = threading.Lock()
         self._closed: Callable[[], Exception] | None = None
+        self.arrived = threading.Event()
+        """Set when a command is queued: an owner waiting out its pace wakes to carry it out."""
 
     def register(self, name: str, handler: CommandHandler) -> None:
         self._handlers[name] = handler
@@ -50,6 +52,7 @@ class CommandQueue:
                 future.set_exception(self._closed())
                 return future
             self._queue.put((name, args, future))
+        self.arrived.set()
         return future
 
     def close(self, error: Callable[[], Exception]) -> None:
@@ -102,20 +105,29 @@ class OwnerThread:
         paused: Callable[[], bool],
         on_exit: Callable[[], None],
         on_error: Callable[[Exception], None] | None = None,
+        wake: threading.Event | None = None,
     ) -> None:
         """`on_error(exc)` gets an exception a tick raised (the thread then stops; without
         `on_error` the exception ends the thread as any would); `on_exit` runs last on the
-        thread, whichever way it stopped."""
+        thread, whichever way it stopped. Setting `wake` ends a wait between ticks early (a
+        command came): the next tick runs sooner in wall time, and the pace then waits the
+        longer; which tick carries the command out does not change."""
         self._tick, self._sim_time, self._done = tick, sim_time, done
         self._paused, self._on_exit, self._on_error = paused, on_exit, on_error
         self._speed: float | None = None
         self._rebase = False
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        self._wake = wake or threading.Event()
 
     @property
     def running(self) -> bool:
         return self._thread is not None
+
+    @property
+    def alive(self) -> bool:
+        """Whether the thread is stepping now (false once it stopped, however it stopped)."""
+        return self._thread is not None and self._thread.is_alive()
 
     @property
     def speed(self) -> float | None:
@@ -164,10 +176,14 @@ class OwnerThread:
             if speed is not None and speed > 0:
                 ahead = (self._sim_time() - sim0) / speed - (time.perf_counter() - wall0)
                 if ahead > 0:
-                    time.sleep(min(ahead, 0.1))
+                    self._wait(min(ahead, 0.1))
             if self._paused():
-                time.sleep(0.01)
+                self._wait(0.01)
                 wall0, sim0 = time.perf_counter(), self._sim_time()
+
+    def _wait(self, seconds: float) -> None:
+        self._wake.wait(seconds)
+        self._wake.clear()
 
 
 class RateMeter:

@@ -187,6 +187,7 @@ class Run:
             paused=lambda: self.state is RunState.PAUSED,
             on_exit=self._owner_exited,
             on_error=self._owner_failed,
+            wake=self._commands.arrived,
         )
         self._rate = RateMeter()
         self._wall_start: float | None = None
@@ -194,6 +195,13 @@ class Run:
         self._finished_event = threading.Event()
         self._snapshots = SnapshotBuilder(self, wall_clock)
         self._snapshot_each_tick = True
+        self.snapshot_period_s = 0.0
+        """Least wall time between the snapshots ticks build (0: every tick). Commands, a
+        change of state and the end always build one."""
+        self.on_snapshot: Callable[[RunSnapshot], None] | None = None
+        """Called on the owner thread with each snapshot built (a run in its own process sends
+        them to the server)."""
+        self._snapshot_wall = 0.0
         self.snapshot: RunSnapshot = self._snapshots.build()
 
     # -- properties ------------------------------------------------------------------------
@@ -201,6 +209,11 @@ class Run:
     @property
     def finished(self) -> bool:
         return self.state in (RunState.DOCKED, RunState.ERROR)
+
+    @property
+    def stepping(self) -> bool:
+        """Whether the run's own thread is stepping it now."""
+        return self._owner.alive
 
     @property
     def coverage(self) -> float:
@@ -226,6 +239,8 @@ class Run:
 
     def _owner_exited(self) -> None:
         self._drain_commands()  # empty after a failure: that closed the queue already
+        if not self.finished:
+            self._publish_snapshot()  # stopped between ticks: the last one may be throttled
         self._commands.close(lambda: RunEnded(f"the run has ended ({self.state.value})"))
 
     def _owner_failed(self, exc: Exception) -> None:
@@ -262,11 +277,13 @@ class Run:
             )
         except Exception:
             log.exception("announcing the failed run failed")
-        self.snapshot = dataclasses.replace(
-            self.snapshot,
-            state=RunState.ERROR,
-            detail=detail,
-            failure_reason=FailureReason.INTERNAL_ERROR,
+        self._set_snapshot(
+            dataclasses.replace(
+                self.snapshot,
+                state=RunState.ERROR,
+                detail=detail,
+                failure_reason=FailureReason.INTERNAL_ERROR,
+            )
         )
         self._finished_event.set()
 
@@ -329,7 +346,7 @@ class Run:
         if self.state is RunState.PAUSED:
             self.sim.stop()
             self._wall_elapsed += time.perf_counter() - t_wall
-            self._publish_snapshot()
+            self._tick_snapshot()
             return
         if self.recovery is not None:
             self._pipeline_tick()
@@ -359,7 +376,7 @@ class Run:
             self._update_state()
         self._wall_elapsed += time.perf_counter() - t_wall
         if self._snapshot_each_tick:
-            self._publish_snapshot()
+            self._tick_snapshot()
 
     def _begin(self) -> None:
         self.executor.start()
@@ -660,9 +677,24 @@ class Run:
             event_type(sim_time=self.sim.sim_time, wall_time=self._wall_clock(), **fields)
         )
 
+    def _tick_snapshot(self) -> None:
+        period = self.snapshot_period_s
+        if (
+            period <= 0
+            or self.state is not self.snapshot.state
+            or time.perf_counter() - self._snapshot_wall >= period
+        ):
+            self._publish_snapshot()
+
     def _publish_snapshot(self) -> None:
+        self._set_snapshot(self._snapshots.build())
+
+    def _set_snapshot(self, snapshot: RunSnapshot) -> None:
         # One reference assignment: readers on other threads see an old or a new snapshot.
-        self.snapshot = self._snapshots.build()
+        self.snapshot = snapshot
+        self._snapshot_wall = time.perf_counter()
+        if self.on_snapshot is not None:
+            self.on_snapshot(snapshot)
 
 
 def run_scenario(scenario: Scenario, **kwargs: Any) -> RunResult:

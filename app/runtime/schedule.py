@@ -40,6 +40,10 @@ class CellTaken(ValueError):
         self.cell = cell
         self.holder = holder
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Raised in a run's own process and answered in the server's: rebuilt from its fields.
+        return (type(self), (self.cell, self.holder))
+
 
 class ScheduleState(StrEnum):
     """Where a scheduled anomaly is in its life."""

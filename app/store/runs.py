@@ -225,6 +225,9 @@ class RunStore:
         if rows or events:
             now = time.time()
             try:
+                # Encoded before the lock is taken: readers share the connection and wait for
+                # the whole transaction.
+                encoded = [(*e[:5], _dumps(e[5])) for e in events]
                 with self._db_lock:
                     self._conn.execute("BEGIN")
                     try:
@@ -233,7 +236,7 @@ class RunStore:
                         self._conn.executemany(
                             "INSERT OR IGNORE INTO events "
                             "(run_id, seq, type, sim_time, wall_time, data) VALUES (?,?,?,?,?,?)",
-                            [(*e[:5], _dumps(e[5])) for e in events],
+                            encoded,
                         )
                         self._conn.execute("COMMIT")
                     except BaseException:

@@ -141,7 +141,10 @@ def test_a_test_kind_enters_a_headless_run_and_its_snapshot(cord):
 
 
 def test_a_test_kind_is_offered_and_placed_through_the_api(cord, serve, settings_for_tests):
-    with serve(settings_for_tests()) as base, httpx.Client(base_url=base, timeout=30) as client:
+    with (
+        serve(settings_for_tests(run_process=False)) as base,
+        httpx.Client(base_url=base, timeout=30) as client,
+    ):
         kinds = client.get("/api/anomaly-kinds").json()
         assert [k["name"] for k in kinds] == ["doorway", "cable", "flip", "box", "test_cord"]
         assert kinds[-1] == cord.describe()
