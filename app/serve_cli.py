@@ -166,6 +166,9 @@ def run(args: argparse.Namespace) -> int:
     # in flight waited (bench/load.py). Frozen, a full collection walks only what came later.
     gc.collect()
     gc.freeze()
+    # Handlers hand over between the event loop and the thread pool; a thread waiting for the
+    # interpreter's lock gets it within 1 ms rather than the default 5 ms.
+    sys.setswitchinterval(0.001)
     print(f"dashboard: http://{settings.host}:{settings.port}/  (API docs at /docs)")
     # A short graceful timeout: open websockets must not hold Ctrl-C past ~2 s. No log config
     # of uvicorn's own: its records go through the bounded root handler.

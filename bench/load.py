@@ -3,7 +3,8 @@
 Starts the real server (`serve`) in a subprocess on free loopback ports with a history of its
 own, starts a run on a bundled map, and measures its real-time factor alone. Then it starts the
 same run again and, for `--seconds`, keeps 20 websocket viewers on /api/events (5 of them never
-read: the server must drop their messages, not slow down) and sends 100 requests a second on a
+read: the server must drop their messages, not slow down; they run in a process of their own,
+as other clients would) and sends 100 requests a second on a
 fixed schedule: reads (GET /api/runs/{id}, /api/runs/current, /api/health, /api/fmea, the
 interventions, the run's events) and writes (anomalies placed on the route, fake detections,
 acknowledgements of the interventions the run raises), each a same-origin JSON request as the
@@ -24,7 +25,9 @@ from __future__ import annotations
 
 import argparse
 import collections
+import gc
 import json
+import multiprocessing
 import os
 import queue
 import statistics
@@ -33,6 +36,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import httpx
 from live_server import percentile, start_server
@@ -128,15 +132,45 @@ class Viewers:
         except Exception as exc:
             self.failures.append(f"silent viewer: {type(exc).__name__}: {exc}")
 
-    def __enter__(self) -> Viewers:
+    def run(self, stop: Any, report: Any) -> None:
         for t in self.threads:
             t.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
+        stop.wait()
         self.stop.set()
         for t in self.threads:
             t.join(timeout=5)
+        report.put((sum(self.received), self.failures))
+
+
+def _viewers_main(base: str, readers: int, silent: int, stop: Any, report: Any) -> None:
+    Viewers(base, readers, silent).run(stop, report)
+
+
+class ViewerProcess:
+    """The viewers in a process of their own: they are other clients (browsers), and their
+    threads reading snapshots must not hold up the REST client's clock in this interpreter."""
+
+    def __init__(self, base: str, readers: int, silent: int) -> None:
+        context = multiprocessing.get_context("spawn")
+        self._stop, self._report = context.Event(), context.Queue()
+        self._process = context.Process(
+            target=_viewers_main, args=(base, readers, silent, self._stop, self._report)
+        )
+        self.received = 0
+        self.failures: list[str] = []
+
+    def __enter__(self) -> ViewerProcess:
+        self._process.start()
+        time.sleep(2.0)  # connected and reading before the load starts
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        try:
+            self.received, self.failures = self._report.get(timeout=30)
+        except queue.Empty:
+            self.failures = ["the viewers' process did not report"]
+        self._process.join(timeout=10)
 
 
 class Load:
@@ -232,6 +266,9 @@ def main() -> int:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
 
+    # This process measures: its own full collections would show as the server's latency.
+    gc.collect()
+    gc.freeze()
     history = tempfile.TemporaryDirectory(prefix="vacuum-load-")
     env = dict(os.environ, VACUUM_DATA_DIR=history.name)
     proc, base = start_server(args.map, env=env, stderr=subprocess.PIPE)
@@ -249,9 +286,9 @@ def main() -> int:
             rss_start = rss_mib(proc.pid)
             load = Load(base, run_id, args.rate)
             loaded: list[tuple[float, float, str]] = []
-            with Viewers(base, VIEWERS - SILENT_VIEWERS, SILENT_VIEWERS) as viewers:
+            with ViewerProcess(base, VIEWERS - SILENT_VIEWERS, SILENT_VIEWERS) as viewers:
                 load.run(args.seconds, loaded)
-                messages = sum(viewers.received)
+            messages = viewers.received
             rss_end = rss_mib(proc.pid)
             rtf_loaded = real_time_factor(loaded)
             final = client.get(f"/api/runs/{run_id}").json()

@@ -410,8 +410,19 @@ class RunService:
         ], total
 
     def get_run(self, run_id: str) -> s.RunDetail:
-        row = self.store.get_run(run_id)
         current = self._current
+        if current is not None and current.id == run_id and not current.run.finished:
+            counts = self.store.live_counts(run_id)
+            if counts is not None:
+                # The live run, from memory: no query waiting behind the history's commit.
+                return s.RunDetail(
+                    **summary_of(current).model_dump(),
+                    scenario=current.scenario.to_dict(),
+                    result=None,
+                    events=counts[0],
+                    events_dropped=counts[1],
+                )
+        row = self.store.get_run(run_id)
         if current is not None and current.id == run_id:
             summary = summary_of(current)
             scenario = current.scenario.to_dict()

@@ -54,6 +54,10 @@ class RunStore:
         """Row changes not yet written, merged per run id ("number" present: not inserted yet)."""
         self._watchers: dict[str, tuple[Callable[[], dict[str, Any]], dict[str, Any]]] = {}
         self._seqs: dict[str, itertools.count[int]] = {}
+        self._counts_lock = threading.Lock()
+        self._event_counts: dict[str, int] = {}
+        """Events committed per run, once known (a new run's from its start, another's once
+        counted), kept up by each commit: reading the current run's detail needs no query."""
         self._dropped_by_run: dict[str, int] = {}
         self.dropped = 0
         """Events lost because the queue was full, since the store opened."""
@@ -80,6 +84,8 @@ class RunStore:
             self._seqs[run_id] = itertools.count(1)
             self._dropped_by_run[run_id] = 0
             self._rows[run_id] = row
+        with self._counts_lock:
+            self._event_counts[run_id] = 0
 
     def update_run(self, run_id: str, **fields: Any) -> None:
         """Change columns of a run's row (merged with changes not yet written)."""
@@ -233,12 +239,13 @@ class RunStore:
                     try:
                         for run_id, fields in rows.items():
                             self._write_row(run_id, fields, now)
-                        self._conn.executemany(
+                        inserted = self._conn.executemany(
                             "INSERT OR IGNORE INTO events "
                             "(run_id, seq, type, sim_time, wall_time, data) VALUES (?,?,?,?,?,?)",
                             encoded,
-                        )
+                        ).rowcount
                         self._conn.execute("COMMIT")
+                        self._count_committed(events, inserted)
                     except BaseException:
                         self._conn.execute("ROLLBACK")
                         raise
@@ -251,6 +258,29 @@ class RunStore:
                 )  # fmt: skip
         for waiter in waiters:
             waiter.set()
+
+    def _count_committed(self, events: list[tuple[Any, ...]], inserted: int) -> None:
+        """Keep the known runs' event counts up after a commit."""
+        with self._counts_lock:
+            if inserted != len(events):
+                # Some were there already, of runs unknown: those runs are counted again.
+                for e in events:
+                    self._event_counts.pop(e[0], None)
+                return
+            for e in events:
+                if e[0] in self._event_counts:
+                    self._event_counts[e[0]] += 1
+
+    def live_counts(self, run_id: str) -> tuple[int, int] | None:
+        """(events committed, events dropped) of a run still taking events, from memory (no
+        query, no wait for a commit in progress); None for any other run."""
+        with self._rows_lock:
+            dropped = self._dropped_by_run.get(run_id) if run_id in self._seqs else None
+        with self._counts_lock:
+            committed = self._event_counts.get(run_id)
+        if dropped is None or committed is None:
+            return None
+        return committed, dropped
 
     def _poll_watchers(self) -> None:
         for run_id, (progress, last) in list(self._watchers.items()):
@@ -300,9 +330,14 @@ class RunStore:
             row = self._conn.execute("SELECT * FROM runs WHERE id = ?", (run_id,)).fetchone()
             if row is None:
                 return None
-            count = self._conn.execute(
-                "SELECT COUNT(*) FROM events WHERE run_id = ?", (run_id,)
-            ).fetchone()[0]
+            with self._counts_lock:
+                count = self._event_counts.get(run_id)
+            if count is None:
+                count = self._conn.execute(
+                    "SELECT COUNT(*) FROM events WHERE run_id = ?", (run_id,)
+                ).fetchone()[0]
+                with self._counts_lock:
+                    self._event_counts[run_id] = int(count)
         out = _run_dict(row)
         out["events"] = int(count)
         return out

@@ -107,6 +107,25 @@ def test_runs_and_their_events_are_paged_and_match_the_websocket(serve, settings
             assert answer.status_code == 422 and answer.json()["field"] == field
 
 
+def test_the_live_runs_detail_counts_its_committed_events(serve, settings_for_tests):
+    # Read from memory while the run goes (no query behind the history's commits): the same
+    # count a page of its stored events gives.
+    with serve(settings_for_tests()) as base, httpx.Client(base_url=base, timeout=30) as c:
+        run = c.post("/api/runs", json={"speed": 5}).json()
+        c.post("/api/runs/current/anomalies", json={"type": "flip"})
+        c.post("/api/runs/current/pause")
+        deadline = time.monotonic() + 10
+        while True:
+            detail = c.get(f"/api/runs/{run['id']}").json()
+            stored = all_events(c, run["id"], page=500)
+            if detail["events"] == len(stored) and detail["events"] > 0:
+                break
+            assert time.monotonic() < deadline, (detail["events"], len(stored))
+            time.sleep(0.2)
+        assert detail["result"] is None and detail["events_dropped"] == 0
+        assert detail["state"] == "paused"
+
+
 def test_history_survives_a_restart_and_ids_go_on(serve, settings_for_tests, tmp_path):
     with serve(settings_for_tests(data_dir=tmp_path)) as base:
         assert httpx.post(f"{base}/api/runs", json={"speed": 5}).json()["id"] == "run-1"

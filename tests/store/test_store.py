@@ -78,6 +78,24 @@ def test_a_run_its_events_and_its_result_read_back(path):
     store.close()
 
 
+def test_a_live_runs_event_count_follows_each_commit(path):
+    store = RunStore(path)
+    first, second = begin(store, 1), begin(store, 2)
+    for i in range(3):
+        store.add_event(first, "tick", float(i), 2000.0 + i, {})
+    assert store.flush()
+    assert store.get_run(first)["events"] == 3  # counted once, then kept up
+    for i in range(4):
+        store.add_event(first, "tick", 3.0 + i, 2003.0 + i, {})
+        store.add_event(second, "tick", float(i), 2000.0 + i, {})
+    assert store.flush()
+    assert (store.get_run(first)["events"], store.get_run(second)["events"]) == (7, 4)
+    store.close()
+    reopened = RunStore(path)
+    assert reopened.get_run(first)["events"] == 7
+    reopened.close()
+
+
 def test_paging_runs_and_events(path):
     store = RunStore(path)
     for n in range(1, 8):
