@@ -11,12 +11,13 @@ from app.maps import GridMap, find_doorways, load_map, tile_free
 from app.pipeline.behaviour.instructions import InstructionKind, Move
 from app.pipeline.detection.base import Cause, Detection
 from app.pipeline.recovery.fmea import Solution, SolutionKind
-from app.pipeline.recovery.responders.base import ResponseContext, ResponseError
+from app.pipeline.recovery.responders.base import ResponseContext, ResponseError, route
 from app.pipeline.recovery.responders.doorway import (
     DoorwayResponder,
     choose_doorway,
     crossing_instructions,
     plan_crossing,
+    steps_crossing_doors_square_on,
 )
 from app.pipeline.robot_io import Pose2D
 
@@ -186,3 +187,35 @@ def test_no_doorway_is_a_response_error():
     grid = GridMap.from_text("D....\n.....")
     with pytest.raises(ResponseError, match="no doorway"):
         DoorwayResponder().plan(_ctx(grid, (1, 1)))
+
+
+def test_a_route_through_a_door_with_a_known_anomaly_crosses_it_square_on_a_free_lane():
+    grid = GridMap.from_text(HOUSE)
+    doors = find_doorways(grid)
+    door = next(d for d in doors if d.passage == "vertical")  # (6, 4), (6, 5)
+    path = route(grid, (4, 2), (8, 3))
+    assert any(c in door.cells for c in path)
+    # Without a known anomaly in the door the path is followed as planned.
+    plain = steps_crossing_doors_square_on(grid, path, doors, frozenset())
+    assert [i.cell for i in plain] == path[1:]
+    # A threshold across it and a cable in its left lane: cross straight down the right lane.
+    steps = steps_crossing_doors_square_on(
+        grid, path, doors, frozenset(door.cells), blocked=frozenset({(6, 4)})
+    )
+    turns = [k for k, i in enumerate(steps) if i.kind is InstructionKind.TURN_TO]
+    assert len(turns) == 1
+    assert steps[turns[0]].heading == pytest.approx(-math.pi / 2)  # facing down the map
+    approach = steps[turns[0] - 1].cell
+    across = [i.cell for i in steps[turns[0] + 1 :]]
+    through = across[: across.index((8, 5)) + 1]
+    assert approach == (4, 5) and through == [(5, 5), (6, 5), (7, 5), (8, 5)]
+    assert (6, 4) not in [i.cell for i in steps]
+    assert steps[-1].cell == (8, 3)
+    # The door cells are entered only on the crossing.
+    before = [i.cell for i in steps[: turns[0]]]
+    assert not set(before) & set(door.cells)
+    # A door whose every lane holds the cable cannot be crossed: the plan says so.
+    with pytest.raises(ResponseError, match="no lane"):
+        steps_crossing_doors_square_on(
+            grid, path, doors, frozenset(door.cells), blocked=frozenset(door.cells)
+        )

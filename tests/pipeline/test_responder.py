@@ -20,6 +20,7 @@ from app.pipeline.detection.oracle import InjectedAnomaly
 from app.pipeline.events import EventBus
 from app.pipeline.kinematic import KinematicRobot
 from app.pipeline.planning.route_planners import planners_avoiding
+from app.pipeline.recovery.arbitration import DetectionQueue, is_due
 from app.pipeline.recovery.controller import RecoveryController, ResponderState
 from app.pipeline.recovery.fmea import load_fmea
 from app.pipeline.recovery.records import InterventionError, ResponseOutcome
@@ -197,6 +198,42 @@ def test_a_flip_during_a_recovery_aborts_it():
     # The aborted door recovery waits in the queue; the door seen again joins it.
     assert handling == ["responding", "responding", "merged"]
     assert [d.cause for d in ctl.queued] == [Cause.DOORWAY_BOUNDARY]
+
+
+def test_a_stranding_during_a_recovery_pre_empts_it_a_cable_waits():
+    # High-centred on a ridge is an "error" in the FMEA, the door's recovery a "warning": the
+    # robot cannot go on with the crossing, so the stranding's own recovery takes over.
+    ctl, ex, _ = make()
+    ctl.tick(observe(1, cell=(3, 4)), [door_detection(1)])
+    cable = Detection(Cause.CABLE, ((7, 2), (7, 3)), {}, 0.1, tick=2, robot_cell=(4, 4))
+    ctl.tick(observe(2, cell=(4, 4)), [cable])
+    assert ctl.current_response.detection.cause is Cause.DOORWAY_BOUNDARY
+    assert ctl.detections[-1]["handling"] == "queued"
+    stranded = Detection(Cause.HIGH_CENTRED, ((5, 4),), {}, 0.15, tick=3, robot_cell=(5, 4))
+    ctl.tick(observe(3, cell=(5, 4), tilt=0.1), [stranded])
+    assert ctl.detections[-1]["handling"] == "responding"
+    assert ctl.responses[0].outcome is ResponseOutcome.ABORTED
+    assert ctl.responses[-1].detection is stranded
+    # The aborted door recovery waits first in the queue, the cable after it.
+    assert [d.cause for d in ctl.queued] == [Cause.DOORWAY_BOUNDARY, Cause.CABLE]
+
+
+def test_a_doorway_that_comes_due_brings_the_cable_lying_in_it_first():
+    queue = DetectionQueue()
+    door = Detection(Cause.DOORWAY_BOUNDARY, ((5, 4), (5, 5)), {}, 0.0, tick=1)
+    cable = Detection(Cause.CABLE, ((5, 5), (5, 6)), {}, 0.0, tick=2)
+    queue.add(door)
+    queue.add(cable)
+    obs = Observation(
+        tick=3, sim_time=0.15, pose=Pose2D(0.0, 0.0, 0.0),
+        imu=ImuReading((1.0, 0.0, 0.0, 0.0), (0, 0, 0), (0, 0, 0)),
+        contacts=Contacts(False, (True, True)), cell=(4, 4), planned_cells=((5, 4),),
+    )  # fmt: skip
+    assert not is_due(cable, obs) and is_due(door, obs)
+    pick, _ = queue.next_due(obs, FMEA.lookup)
+    assert pick is cable
+    pick, _ = queue.next_due(obs, FMEA.lookup)
+    assert pick is door
 
 
 def test_most_severe_detection_first_and_others_queued():

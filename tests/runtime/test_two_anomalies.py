@@ -126,24 +126,37 @@ def assert_flip_pre_empted(result: dict, cause: str) -> None:
         assert requeued["handling"] == "merged"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open: on this map the route to the sweep's push line crosses the thresholded door "
-    "cell beside the cable and strands there (high_centred, queued behind the sweep); the "
-    "person's help then sets the robot down on the ridge, stuck_on_doorway",
-)
-def test_a_cable_lying_through_a_thresholded_doorway_is_moved_before_the_crossing(map_path):
-    # Along the lane the route crosses by, from the door cell into the right room. The sweep
-    # reaches the cable's part in the room; its end in the door cell lies between the jambs,
-    # where no stroke reaches it, so the sweep asks a person before the door is crossed (with
-    # that end left there, the crossing met cable and ridge together and stranded).
-    cable = {"type": "cable", "cells": [[3, 5], [3, 6], [3, 7]]}
-    result = run_case(map_path, [{"type": "doorway", "cell": DOOR}, cable])
+CABLE_THROUGH_DOOR = {"type": "cable", "cells": [[3, 5], [3, 6], [3, 7]]}
+"""Along the lane the route crosses by, from the door cell into the right room."""
+
+
+@pytest.fixture(scope="module")
+def cable_through_thresholded_door(map_path) -> dict:
+    return run_case(map_path, [{"type": "doorway", "cell": DOOR}, CABLE_THROUGH_DOOR])
+
+
+def test_a_cable_lying_through_a_thresholded_doorway_is_moved_before_the_crossing(
+    cable_through_thresholded_door,
+):
+    # The sweep reaches the cable's part in the room; its end in the door cell lies between
+    # the jambs, where no stroke reaches it, so the sweep asks a person before the door is
+    # crossed. The sweep's own trip to its push line crosses the thresholded door square on,
+    # on the lane the cable leaves free (before, A* entered the door at an angle and the robot
+    # stranded on the ridge, again after every lift).
+    result = cable_through_thresholded_door
     assert_success(result)
     moves, crossings = records(result, "cable"), records(result, "doorway_boundary")
     assert moves and crossings
     assert moves[0]["started_at"] < crossings[0]["started_at"]
-    assert all(r["outcome"] == "succeeded" for r in crossings)
+    assert crossings[-1]["outcome"] == "succeeded"
+    # Every stranding on the way pre-empted what was running and was answered at once.
+    for stranded in records(result, "high_centred"):
+        assert stranded["trigger"] == "detection"
+        assert not any(
+            r["started_at"] < stranded["started_at"] < (r["finished_at"] or 1e9)
+            and r["outcome"] != "aborted"
+            for r in result["recoveries"] if r is not stranded
+        )  # fmt: skip
     asked = [i for i in result["interventions"] if i["cause"] == "cable"]
     for move in moves:
         if move["outcome"] != "succeeded":
@@ -151,6 +164,19 @@ def test_a_cable_lying_through_a_thresholded_doorway_is_moved_before_the_crossin
     if asked:
         assert "doorway" in asked[0]["message"]
         assert asked[0]["acked_at"] <= crossings[0]["started_at"]
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="open: once the cable is gone, the square-on crossing of the door's upper lane "
+    "westward strands on the ridge twice (the robot's rim touches the jamb on its right: the "
+    "lane's clearance is 0 m) and a person's lifts get it through; the lower lane westward and "
+    "the upper lane eastward cross cleanly on this map",
+)
+def test_the_crossing_after_the_cable_is_moved_does_not_strand(cable_through_thresholded_door):
+    crossings = records(cable_through_thresholded_door, "doorway_boundary")
+    assert all(r["outcome"] == "succeeded" for r in crossings)
+    assert not records(cable_through_thresholded_door, "high_centred")
 
 
 def test_a_flip_during_a_cable_recovery_pre_empts_it_and_the_cable_is_moved_afterwards(map_path):

@@ -4,9 +4,9 @@ A detection that arrives while the controller is busy waits in a `DetectionQueue
 dropped; one of an anomaly already waiting is merged into it. A waiting detection with cells (a
 threshold, a cable seen ahead) becomes due when the robot's cell or its next planned cells touch
 them; one without cells (a lift, a stranding) or a reactive one (the brush caught something) is
-due at once. Among detections due together a cable lying in a doorway that is also due goes
-first (the cable is moved before the doorway is crossed perpendicularly), then the FMEA
-severity, then the oldest.
+due at once. A doorway that is due makes a waiting cable lying in it due as well. Among
+detections due together a cable lying in a doorway that is also due goes first (the cable is
+moved before the doorway is crossed perpendicularly), then the FMEA severity, then the oldest.
 """
 
 from __future__ import annotations
@@ -88,6 +88,15 @@ class DetectionQueue:
         due = [q for q in self._items if is_due(q, obs)]
         if not due:
             return None
+        # A doorway about to be crossed makes a waiting cable lying in it due too (and first):
+        # crossing a threshold with the cable on it strands the robot.
+        door_cells = [c for d in due if d.cause is Cause.DOORWAY_BOUNDARY for c in d.cells]
+        if door_cells:
+            near = cells_within(door_cells)
+            due += [
+                q for q in self._items
+                if q not in due and q.cause is Cause.CABLE and any(c in near for c in q.cells)
+            ]  # fmt: skip
         rows = {id(d): lookup(d.cause) for d in due}
         pick = max(due, key=lambda d: priority(d, rows[id(d)], due))  # type: ignore[arg-type]
         self._items.remove(pick)

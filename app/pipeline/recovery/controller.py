@@ -323,18 +323,33 @@ class RecoveryController:
         self, detections: Sequence[Detection], rows: Mapping[int, FmeaRow | None]
     ) -> Detection | None:
         """The detection to act on now: the most severe answered one (first on ties). While
-        busy, only a MANUAL-solution cause is acted on: it pre-empts a running recovery, and
-        while a person is already asked for something else it raises its own request beside
-        the open ones (one of the same anomaly as an open request is merged into it)."""
+        busy, only one that pre-empts is acted on (`_pre_empts`): it aborts a running recovery,
+        and a MANUAL one, while a person is already asked for something else, raises its own
+        request beside the open ones (one of the same anomaly as an open request is merged
+        into it)."""
         answered = [(d, row) for d in detections if (row := rows[id(d)]) is not None]
         if self.state is not ResponderState.IDLE:
-            answered = [(d, row) for d, row in answered if row.solution.kind is SolutionKind.MANUAL]
+            answered = [(d, row) for d, row in answered if self._pre_empts(d, row)]
             if self.state is ResponderState.AWAITING_INTERVENTION:
                 answered = [(d, row) for d, row in answered if not self._being_answered(d)]
         if not answered:
             return None
         found = [d for d, _ in answered]
         return max(answered, key=lambda pair: priority(pair[0], pair[1], found)[:2])[0]
+
+    def _pre_empts(self, detection: Detection, row: FmeaRow) -> bool:
+        """Whether a detection is acted on while busy: a MANUAL-solution cause (the robot on
+        its back), or, while a recovery runs, one whose FMEA level is above the recovery's (the
+        robot high-centred on a ridge mid-sweep: the sweep cannot go on, its own recovery can)."""
+        if row.solution.kind is SolutionKind.MANUAL:
+            return True
+        current = self._current
+        return (
+            self.state is ResponderState.RECOVERING
+            and current is not None
+            and row.severity.level.rank > current.row.severity.level.rank
+            and not same_anomaly(detection, current.detection)
+        )
 
     def _record_detection(
         self, d: Detection, handling: str, row: FmeaRow | None, arrived_while: str

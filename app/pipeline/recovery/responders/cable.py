@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from app.geometry import ROBOT_RADIUS_M
-from app.maps import Cell, GridMap
+from app.maps import Cell, Doorway, GridMap
 from app.pipeline.behaviour.instructions import Instruction, Move
 from app.pipeline.recovery.responders.base import (
     HEADING_OF_MOVE,
@@ -45,11 +45,11 @@ from app.pipeline.recovery.responders.base import (
     ResponseError,
     ResponsePlan,
     cleaned_along,
-    move_steps,
     neighbourhood,
     route,
     trace,
 )
+from app.pipeline.recovery.responders.doorway import doorways_of, steps_crossing_doors_square_on
 
 TREE = "move_cable"
 _FACES = (Move.UP, Move.RIGHT, Move.DOWN, Move.LEFT)
@@ -355,6 +355,7 @@ class CableResponder:
 
     def __init__(self, params: SweepPushParams | None = None) -> None:
         self.params = params or SweepPushParams()
+        self._doorways: dict[int, tuple[GridMap, list[Doorway]]] = {}
 
     def plan(self, ctx: ResponseContext) -> ResponsePlan:
         grid, params = ctx.grid, self.params
@@ -395,7 +396,12 @@ class CableResponder:
         sweep = sweep_push_instructions(grid, line, plan.push, plan.distance_m, params)
         if params.back_off_m > 0:
             sweep.append(Instruction.drive(-params.back_off_m, params.travel_speed))
-        instructions = move_steps(to_start) + sweep
+        doorways = doorways_of(grid, self._doorways)
+        crossing = {"doorways": doorways, "hazards": frozenset(hazards), "cleaned": ctx.cleaned}
+        instructions = (
+            steps_crossing_doors_square_on(grid, to_start, blocked=frozenset(cable), **crossing)
+            + sweep
+        )
         points, _ = trace(grid, grid.cell_to_world(start), instructions)
         end_cell = grid.world_to_cell(*points[-1])
         # Step E: back to where the cable was detected, around where it lies now.
@@ -404,8 +410,11 @@ class CableResponder:
         if not ctx.replan:
             home = _nearest_free(grid, ctx.detection_cell, moved, end_cell)
             back = route(grid, end_cell, home, blocked=moved, avoid=neighbourhood(moved) | hazards)
-            instructions += move_steps(back)
-            points += trace(grid, points[-1], move_steps(back))[0]
+            back_steps = steps_crossing_doors_square_on(
+                grid, back, blocked=frozenset(moved), **crossing
+            )
+            instructions += back_steps
+            points += trace(grid, points[-1], back_steps)[0]
         return ResponsePlan(
             tree=TREE,
             instructions=tuple(instructions),

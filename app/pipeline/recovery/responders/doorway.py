@@ -226,6 +226,68 @@ def crossing_instructions(crossing: DoorwayCrossing) -> list[Instruction]:
     return [Instruction.turn_to(crossing.heading), *move_steps(cells)]
 
 
+def steps_crossing_doors_square_on(
+    grid: GridMap,
+    path: list[Cell],
+    doorways: list[Doorway],
+    hazards: frozenset[Cell],
+    *,
+    blocked: frozenset[Cell] = frozenset(),
+    cleaned: frozenset[Cell] = frozenset(),
+    out_cells: int = 2,
+) -> list[Instruction]:
+    """MOVE steps along `path`, except where it passes a doorway holding a known anomaly (a
+    hazard cell: a threshold, a cable): there the robot goes to the approach cell, turns
+    perpendicular and crosses straight, on a lane free of `blocked` cells, then goes on to the
+    path's end. A responder's route otherwise meets a threshold wherever A* enters the door
+    (measured: a cable sweep's trip to its push line went through a thresholded door cell at
+    an angle and stranded, again after each lift, on the two-room map).
+
+    Raises ResponseError when such a doorway has no free lane (crossing it strands)."""
+    start, goal = path[0], path[-1]
+    known = hazards | blocked
+    door = next(
+        (
+            d for d in doorways
+            if known & set(d.cells) and start not in d.cells and goal not in d.cells
+            and any(c in d.cells for c in path)
+        ),
+        None,
+    )  # fmt: skip
+    if door is None:
+        return move_steps(path)
+    crossing = plan_crossing(
+        grid, door, start, cleaned=cleaned, out_cells=out_cells, blocked=blocked
+    )
+    around = frozenset(blocked | set(door.cells))
+    to_approach = route(
+        grid, start, crossing.approach_cell, blocked=around, avoid=hazards - set(door.cells)
+    )
+    onwards = route(
+        grid, crossing.exit_cell, goal, blocked=around, avoid=hazards - set(door.cells)
+    )
+    rest = [d for d in doorways if d is not door]
+    return (
+        steps_crossing_doors_square_on(
+            grid, to_approach, rest, hazards, blocked=blocked, cleaned=cleaned,
+            out_cells=out_cells,
+        )
+        + crossing_instructions(crossing)
+        + steps_crossing_doors_square_on(
+            grid, onwards, rest, hazards, blocked=blocked, cleaned=cleaned, out_cells=out_cells
+        )
+    )  # fmt: skip
+
+
+def doorways_of(grid: GridMap, cache: dict[int, tuple[GridMap, list[Doorway]]]) -> list[Doorway]:
+    """`find_doorways(grid)`, computed once per map into `cache`."""
+    cached = cache.get(id(grid))
+    if cached is None or cached[0] is not grid:
+        cached = (grid, find_doorways(grid))
+        cache[id(grid)] = cached
+    return cached[1]
+
+
 class DoorwayResponder:
     """Responder for `perpendicular_alignment_to_doorway`."""
 
@@ -237,11 +299,7 @@ class DoorwayResponder:
 
     def doorways(self, grid: GridMap) -> list[Doorway]:
         """`find_doorways(grid)`, computed once per map."""
-        cached = self._doorways.get(id(grid))
-        if cached is None or cached[0] is not grid:
-            cached = (grid, find_doorways(grid))
-            self._doorways[id(grid)] = cached
-        return cached[1]
+        return doorways_of(grid, self._doorways)
 
     def plan(self, ctx: ResponseContext) -> ResponsePlan:
         grid = ctx.grid
