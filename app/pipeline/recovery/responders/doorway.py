@@ -263,9 +263,7 @@ def steps_crossing_doors_square_on(
     to_approach = route(
         grid, start, crossing.approach_cell, blocked=around, avoid=hazards - set(door.cells)
     )
-    onwards = route(
-        grid, crossing.exit_cell, goal, blocked=around, avoid=hazards - set(door.cells)
-    )
+    onwards = route(grid, crossing.exit_cell, goal, blocked=around, avoid=hazards - set(door.cells))
     rest = [d for d in doorways if d is not door]
     return (
         steps_crossing_doors_square_on(
