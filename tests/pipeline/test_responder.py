@@ -218,6 +218,19 @@ def test_a_stranding_during_a_recovery_pre_empts_it_a_cable_waits():
     assert [d.cause for d in ctl.queued] == [Cause.DOORWAY_BOUNDARY, Cause.CABLE]
 
 
+def test_a_cable_found_in_the_doorway_being_crossed_pre_empts_the_crossing():
+    ctl, ex, _ = make()
+    ctl.tick(observe(1, cell=(3, 4)), [door_detection(1)])
+    elsewhere = Detection(Cause.CABLE, ((8, 2), (8, 3)), {}, 0.1, tick=2, robot_cell=(4, 4))
+    ctl.tick(observe(2, cell=(4, 4)), [elsewhere])
+    assert ctl.detections[-1]["handling"] == "queued"  # a warning does not pre-empt a warning
+    in_door = Detection(Cause.CABLE, ((5, 5), (6, 5)), {}, 0.15, tick=3, robot_cell=(4, 5))
+    ctl.tick(observe(3, cell=(4, 5)), [in_door])
+    assert ctl.detections[-1]["handling"] == "responding"
+    assert ctl.responses[0].outcome is ResponseOutcome.ABORTED
+    assert ctl.current_response.detection is in_door
+
+
 def test_a_doorway_that_comes_due_brings_the_cable_lying_in_it_first():
     queue = DetectionQueue()
     door = Detection(Cause.DOORWAY_BOUNDARY, ((5, 4), (5, 5)), {}, 0.0, tick=1)

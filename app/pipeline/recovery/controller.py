@@ -35,7 +35,7 @@ from typing import Any, Protocol
 
 from py_trees.common import Status
 
-from app.maps import Cell, GridMap, find_doorways
+from app.maps import Cell, GridMap, cells_within, find_doorways
 from app.pipeline.behaviour.instructions import Instruction
 from app.pipeline.control.follower import DriveStall
 from app.pipeline.detection.bank import DetectorBank
@@ -340,15 +340,23 @@ class RecoveryController:
     def _pre_empts(self, detection: Detection, row: FmeaRow) -> bool:
         """Whether a detection is acted on while busy: a MANUAL-solution cause (the robot on
         its back), or, while a recovery runs, one whose FMEA level is above the recovery's (the
-        robot high-centred on a ridge mid-sweep: the sweep cannot go on, its own recovery can)."""
+        robot high-centred on a ridge mid-sweep: the sweep cannot go on, its own recovery can),
+        or a cable in the doorway a crossing is crossing."""
         if row.solution.kind is SolutionKind.MANUAL:
             return True
         current = self._current
+        if self.state is not ResponderState.RECOVERING or current is None:
+            return False
+        if same_anomaly(detection, current.detection):
+            return False
+        if row.severity.level.rank > current.row.severity.level.rank:
+            return True
+        # A cable found lying in the doorway being crossed: crossing over it strands, so it is
+        # moved first (as when both are known before the crossing starts).
         return (
-            self.state is ResponderState.RECOVERING
-            and current is not None
-            and row.severity.level.rank > current.row.severity.level.rank
-            and not same_anomaly(detection, current.detection)
+            current.detection.cause is Cause.DOORWAY_BOUNDARY
+            and detection.cause is Cause.CABLE
+            and bool(cells_within(current.detection.cells) & set(detection.cells))
         )
 
     def _record_detection(
