@@ -323,24 +323,17 @@ class RunService:
         try:
             scenario = Scenario.from_dict(scenario_dict)
             table = self.fmea_table() if request.pipeline else None
-            run: LiveRun
-            if self.settings.run_process:
-                run = RunProcess(
-                    scenario,
-                    grid=grid,
-                    doorways=doorways,
-                    bus=self.bus,
-                    fmea=table,
-                    max_anomalies=self.settings.max_anomalies,
-                )
-            else:
-                run = Run(
-                    scenario,
-                    grid=grid,
-                    bus=self.bus,
-                    fmea=table,
-                    max_anomalies=self.settings.max_anomalies,
-                )
+            common = {
+                "grid": grid,
+                "bus": self.bus,
+                "fmea": table,
+                "max_anomalies": self.settings.max_anomalies,
+            }
+            run: LiveRun = (
+                RunProcess(scenario, doorways=doorways, **common)
+                if self.settings.run_process
+                else Run(scenario, **common)
+            )
         except ScenarioError as exc:
             field_name = "planner" if "planner" in str(exc) else None
             raise InvalidInput(str(exc), field=field_name) from None

@@ -11,9 +11,9 @@ moved before the doorway is crossed perpendicularly), then the FMEA severity, th
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
-from app.maps import cells_within
+from app.maps import Cell, cells_within
 from app.pipeline.detection.base import Cause, Detection, Observation
 from app.pipeline.recovery.fmea import FmeaRow
 
@@ -34,12 +34,20 @@ def same_anomaly(a: Detection, b: Detection | None, radius: int = 1) -> bool:
     return bool(cells_within(b.cells, radius) & set(a.cells))
 
 
+def cable_in_doorway(d: Detection, door_cells: Iterable[Cell]) -> bool:
+    """Whether `d` is a cable lying in (or within a cell of) a doorway's cells: crossing that
+    doorway over it strands the robot, so the cable is moved first."""
+    return d.cause is Cause.CABLE and bool(cells_within(door_cells) & set(d.cells))
+
+
+def _door_cells(detections: Iterable[Detection]) -> list[Cell]:
+    return [c for d in detections if d.cause is Cause.DOORWAY_BOUNDARY for c in d.cells]
+
+
 def priority(d: Detection, row: FmeaRow, others: Sequence[Detection]) -> tuple[int, int, int]:
     """Sort key among detections due together (largest first): a cable touching a doorway that
     is also due, then the FMEA severity, then the oldest."""
-    door_cells = [c for o in others if o.cause is Cause.DOORWAY_BOUNDARY for c in o.cells]
-    near_door = cells_within(door_cells)
-    blocks_door = d.cause is Cause.CABLE and any(c in near_door for c in d.cells)
+    blocks_door = cable_in_doorway(d, _door_cells(others))
     return (int(blocks_door), row.severity.level.rank, -d.tick)
 
 
@@ -90,13 +98,9 @@ class DetectionQueue:
             return None
         # A doorway about to be crossed makes a waiting cable lying in it due too (and first):
         # crossing a threshold with the cable on it strands the robot.
-        door_cells = [c for d in due if d.cause is Cause.DOORWAY_BOUNDARY for c in d.cells]
+        door_cells = _door_cells(due)
         if door_cells:
-            near = cells_within(door_cells)
-            due += [
-                q for q in self._items
-                if q not in due and q.cause is Cause.CABLE and any(c in near for c in q.cells)
-            ]  # fmt: skip
+            due += [q for q in self._items if q not in due and cable_in_doorway(q, door_cells)]
         rows = {id(d): lookup(d.cause) for d in due}
         pick = max(due, key=lambda d: priority(d, rows[id(d)], due))  # type: ignore[arg-type]
         self._items.remove(pick)

@@ -35,7 +35,7 @@ from typing import Any, Protocol
 
 from py_trees.common import Status
 
-from app.maps import Cell, GridMap, cells_within, find_doorways
+from app.maps import Cell, GridMap, find_doorways
 from app.pipeline.behaviour.instructions import Instruction
 from app.pipeline.control.follower import DriveStall
 from app.pipeline.detection.bank import DetectorBank
@@ -47,7 +47,12 @@ from app.pipeline.events import (
     RecoveryFinishedEvent,
     RecoveryStartedEvent,
 )
-from app.pipeline.recovery.arbitration import DetectionQueue, priority, same_anomaly
+from app.pipeline.recovery.arbitration import (
+    DetectionQueue,
+    cable_in_doorway,
+    priority,
+    same_anomaly,
+)
 from app.pipeline.recovery.fmea import FmeaRow, FmeaTable, SolutionKind
 from app.pipeline.recovery.interventions import InterventionDesk
 from app.pipeline.recovery.memory import DetectionMemory
@@ -353,10 +358,8 @@ class RecoveryController:
             return True
         # A cable found lying in the doorway being crossed: crossing over it strands, so it is
         # moved first (as when both are known before the crossing starts).
-        return (
-            current.detection.cause is Cause.DOORWAY_BOUNDARY
-            and detection.cause is Cause.CABLE
-            and bool(cells_within(current.detection.cells) & set(detection.cells))
+        return current.detection.cause is Cause.DOORWAY_BOUNDARY and cable_in_doorway(
+            detection, current.detection.cells
         )
 
     def _record_detection(
