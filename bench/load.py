@@ -13,8 +13,9 @@ dashboard sends.
 Reports errors (a transport error, a timeout, a 5xx or a status the endpoint does not
 document: target 0), REST p50 / p99 latency (target p99 <= 50 ms), the real-time factor under
 load against alone (target within 20 %) and the server's RSS at the start and the end of the
-load (target flat). Refusals the API documents (409 limit reached, 422 no place left on the
-route) are counted apart: the run fills up as the load goes on.
+load, sampled every second (target flat: reported with its slope over the second half).
+Refusals the API documents (409 limit reached, 422 no place left on the route) are counted
+apart: the run fills up as the load goes on.
 
     python bench/load.py [--seconds S] [--map NAME] [--speed X] [--rate R] [--json]
 
@@ -35,6 +36,7 @@ import subprocess
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -76,6 +78,19 @@ def rss_mib(pid: int) -> float:
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024
     return float("nan")
+
+
+def slope_per_minute(points: list[tuple[float, float]]) -> float:
+    """Least-squares slope of (seconds, MiB) points, in MiB per minute."""
+    if len(points) < 2:
+        return float("nan")
+    ts = [t for t, _ in points]
+    ms = [m for _, m in points]
+    t_mean, m_mean = statistics.fmean(ts), statistics.fmean(ms)
+    spread = sum((t - t_mean) ** 2 for t in ts)
+    if spread == 0:
+        return float("nan")
+    return 60 * sum((t - t_mean) * (m - m_mean) for t, m in zip(ts, ms, strict=True)) / spread
 
 
 def start_run(client: httpx.Client, base: str, map_name: str, speed: str) -> str:
@@ -231,7 +246,9 @@ class Load:
                 if answer.status_code not in EXPECTED.get(name, {200}):
                     self.errors.append(f"{name}: {answer.status_code} {answer.text[:160]}")
 
-    def run(self, seconds: float, sample: list[tuple[float, float, str]]) -> None:
+    def run(
+        self, seconds: float, sample: list[tuple[float, float, str]], rss: Callable[[], None]
+    ) -> None:
         workers = [threading.Thread(target=self._work, daemon=True) for _ in range(WORKERS)]
         for w in workers:
             w.start()
@@ -244,6 +261,7 @@ class Load:
                 now = time.perf_counter()
                 if now >= next_sample:
                     sample.append(sim_time(probe))
+                    rss()
                     next_sample += 1.0
                 if due > now:
                     time.sleep(due - now)
@@ -283,13 +301,19 @@ def main() -> int:
             rtf_alone = real_time_factor(alone)
             run_id = start_run(client, base, args.map, args.speed)
             time.sleep(1.0)
-            rss_start = rss_mib(proc.pid)
             load = Load(base, run_id, args.rate)
             loaded: list[tuple[float, float, str]] = []
+            rss: list[tuple[float, float]] = []
+            t_load = time.perf_counter()
+
+            def sample_rss() -> None:
+                rss.append((time.perf_counter() - t_load, rss_mib(proc.pid)))
+
+            sample_rss()
             with ViewerProcess(base, VIEWERS - SILENT_VIEWERS, SILENT_VIEWERS) as viewers:
-                load.run(args.seconds, loaded)
+                load.run(args.seconds, loaded, sample_rss)
             messages = viewers.received
-            rss_end = rss_mib(proc.pid)
+            sample_rss()
             rtf_loaded = real_time_factor(loaded)
             final = client.get(f"/api/runs/{run_id}").json()
     finally:
@@ -314,8 +338,15 @@ def main() -> int:
             "change": round(change, 3),
             "target_change": -0.2,
         },
-        {"name": "rss_start_mib", "value": round(rss_start, 1)},
-        {"name": "rss_end_mib", "value": round(rss_end, 1)},
+        {"name": "rss_start_mib", "value": round(rss[0][1], 1)},
+        {"name": "rss_end_mib", "value": round(rss[-1][1], 1)},
+        {"name": "rss_max_mib", "value": round(max(m for _, m in rss), 1)},
+        {
+            "name": "rss_slope_second_half",
+            "value": round(slope_per_minute(rss[len(rss) // 2 :]), 2),
+            "unit": "MiB/min",
+        },
+        {"name": "rss_every_10s", "value": [round(m, 1) for t, m in rss[::10]], "unit": "MiB"},
         {
             "name": "websocket_messages",
             "value": messages,
@@ -337,7 +368,9 @@ def main() -> int:
     print(f"errors {errors} (target 0); sends behind schedule {load.late}")
     print(f"real-time factor: {rtf_alone:.1f}x alone, {rtf_loaded:.1f}x under load "
           f"({change:+.1%}, target within -20 %)")  # fmt: skip
-    print(f"server RSS: {rss_start:.0f} MiB at the start of the load, {rss_end:.0f} MiB at the end")
+    print(f"server RSS: {rss[0][1]:.1f} MiB at the start of the load, {rss[-1][1]:.1f} MiB at "
+          f"the end, {slope_per_minute(rss[len(rss) // 2 :]):+.2f} MiB/min over its second half; "
+          f"every 10 s: {' '.join(f'{m:.1f}' for _, m in rss[::10])}")  # fmt: skip
     print(f"{'request':38} {'n':>6} {'p50 ms':>8} {'p99 ms':>8}  statuses")
     for row in results:
         if "p50_ms" in row:
