@@ -62,13 +62,15 @@ CASES = (
     "box",
     "cable_on_threshold",
     "flip_during_cable",
+    "cliff",
 )
 """`none` is the baseline (no anomaly, pipeline on, run once per map): the other cases' overhead
 is their sim time minus its. `box`: a box the map does not show, on the route 8 or more cells
 from the dock (success counts the cells it blocks as reported, `blocked` column);
 `cable_on_threshold`: a threshold across the first doorway the route crosses and a 3-cell cable
 lying along its lane from the door cell on; `flip_during_cable`: the `cable` case, the robot
-knocked over 2 s into the cable's recovery."""
+knocked over 2 s into the cable's recovery; `cliff`: a hole in the floor of the cell the
+`box` case uses (its cell is reported as blocked)."""
 
 FLIP_INTO_CABLE_S = 2.0
 
@@ -78,8 +80,8 @@ def anomalies_for(name: str, case: str) -> list[dict]:
     flip = [{"type": "flip", "at_s": 30}]
     doors = [{"type": "doorway", "cell": list(d.cells[0])} for d in find_doorways(grid)]
     cable = [{"type": "cable", "cells": open_floor_cable(grid)}]
-    if case == "box":
-        return [{"type": "box", "cell": list(box_on_route(grid))}]
+    if case in ("box", "cliff"):
+        return [{"type": case, "cell": list(box_on_route(grid))}]
     if case == "cable_on_threshold":
         door, cells = cable_through_first_door(grid)
         return [{"type": "doorway", "cell": list(door)}, {"type": "cable", "cells": cells}]

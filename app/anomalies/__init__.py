@@ -18,6 +18,7 @@ from app.anomalies.base import (
 )
 from app.anomalies.box import BOX
 from app.anomalies.cable import CABLE
+from app.anomalies.cliff import CLIFF
 from app.anomalies.doorway import DOORWAY
 from app.anomalies.flip import FLIP
 
@@ -26,6 +27,7 @@ ANOMALY_KINDS: dict[str, AnomalyKind] = {
     CABLE.name: CABLE,
     FLIP.name: FLIP,
     BOX.name: BOX,
+    CLIFF.name: CLIFF,
 }
 
 

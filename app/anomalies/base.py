@@ -254,6 +254,16 @@ class AnomalyKind:
         }
 
 
+def outline_drawing(active: Any) -> Drawing:
+    """An anomaly drawn as the closed outline through its live `vertices` (a box's top, a
+    hole's rim); nothing while it has none."""
+    vertices = getattr(active, "vertices", None)
+    if vertices is None or len(vertices) < 2:
+        return Drawing()
+    points = [(float(x), float(y)) for x, y, *_ in vertices]
+    return Drawing(segments=tuple(zip(points, points[1:] + points[:1], strict=True)))
+
+
 def check_floor_cell(grid: GridMap, cell: Cell, what: str) -> None:
     """Raise ValueError unless `cell` is a free, non-dock cell of the map."""
     if not grid.in_bounds(cell):

@@ -26,6 +26,7 @@ from app.anomalies.base import (
     check_floor_cell,
     check_request_cell,
     optional_number,
+    outline_drawing,
 )
 from app.maps import Cell, GridMap, find_doorways
 
@@ -142,11 +143,7 @@ class BoxKind(AnomalyKind):
             )
 
     def drawing(self, active: Any) -> Drawing:
-        vertices = getattr(active, "vertices", None)
-        if vertices is None or len(vertices) < 2:
-            return Drawing()
-        points = [(float(x), float(y)) for x, y, *_ in vertices]
-        return Drawing(segments=tuple(zip(points, points[1:] + points[:1], strict=True)))
+        return outline_drawing(active)
 
 
 def boxes_ahead(

@@ -8,8 +8,8 @@ robot in place (`held`) or tip it (`tilt`, `pitch`) to imitate a stuck or flippe
 
 The forward floor-ranging array is cast in 3-D against a synthetic floor: flat, the map's
 obstacle pixels standing as tall walls, plus the raised features a test lays on it (a straight
-threshold ridge, a cable polyline), with seeded range noise. Wheel drop, motor torques and the
-brush load are plain attributes a test sets.
+threshold ridge, a cable polyline), with seeded range noise. Wheel drop, motor torques, the
+brush load and the holes the cliff sensors find are plain attributes a test sets.
 """
 
 from __future__ import annotations
@@ -25,6 +25,9 @@ from app.geometry import ROBOT_RADIUS_M, wrap_angle
 from app.maps import GridMap
 from app.pipeline.robot_io import (
     BODY_ORIGIN_HEIGHT_M,
+    CLIFF_SENSOR_POSITIONS,
+    CLIFF_SENSOR_RANGE_M,
+    CliffScan,
     Contacts,
     FloorScan,
     ImuReading,
@@ -177,6 +180,8 @@ class KinematicRobot:
         """Raised features on the floor (thresholds, cables) the floor array sees."""
         self._floor_scan: FloorScan | None = None
         self._rng = np.random.default_rng(seed)
+        self.holes: set[tuple[int, int]] = set()
+        """Cells whose floor is missing: a cliff sensor over one reads its maximum range."""
         self.wheels_dropped = (False, False)
         """Wheel-drop switches (left, right). A held robot whose wheels both hang spins them:
         its odometry runs while its pose stays (a high-centred robot)."""
@@ -237,6 +242,16 @@ class KinematicRobot:
 
     def wheel_drop(self) -> tuple[bool, bool]:
         return self.wheels_dropped
+
+    def cliff_sensors(self) -> CliffScan:
+        """Each sensor reads its mount height over floor, its range over a cell of `holes`
+        (the robot's tilt is not applied: a tipped fake reads as if upright)."""
+        c, s = math.cos(self._yaw), math.sin(self._yaw)
+        ranges = []
+        for x, y, z in CLIFF_SENSOR_POSITIONS:
+            cell = self.grid.world_to_cell(self._x + c * x - s * y, self._y + s * x + c * y)
+            ranges.append(CLIFF_SENSOR_RANGE_M if cell in self.holes else z)
+        return CliffScan(CLIFF_SENSOR_POSITIONS, tuple(ranges), CLIFF_SENSOR_RANGE_M)
 
     def motor_loads(self) -> MotorLoads:
         return MotorLoads(

@@ -8,6 +8,7 @@ detection is injected (the oracle detector is given the anomaly list explicitly,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -81,6 +82,38 @@ class FloorScan:
     """When the sweep was taken (the array samples at 20 Hz)."""
 
 
+def _cliff_sensor_positions(
+    radius: float = 0.165, angles_deg: tuple[float, ...] = (50.0, 15.0, -15.0, -50.0)
+) -> tuple[tuple[float, float, float], ...]:
+    # On the bevel just inside the rim, ahead of the caster (x 0.13 m) and of the wheel tracks
+    # (y +-0.10 m), so whatever the robot drives onto passes under a sensor first.
+    out = []
+    for a in angles_deg:
+        x, y = radius * math.cos(math.radians(a)), radius * math.sin(math.radians(a))
+        out.append((round(x, 4), round(y, 4), 0.028))
+    return tuple(out)
+
+
+CLIFF_SENSOR_POSITIONS = _cliff_sensor_positions()
+"""Where the vacuum carries its four cliff sensors, body frame (left to right): the sim and the
+kinematic robot both mount them here; the pipeline reads the positions from each `CliffScan`."""
+CLIFF_SENSOR_RANGE_M = 0.10
+
+
+@dataclass(frozen=True)
+class CliffScan:
+    """The downward cliff sensors at the front of the robot (real vacuums carry four).
+
+    Sensor i sits at `positions[i]` in the body frame (x forward, y left, z up, metres) and
+    looks straight down the body's -z; `ranges[i]` is the distance to the surface below it,
+    `max_range` when there is none within reach (a drop-off, or the robot lifted).
+    """
+
+    positions: tuple[tuple[float, float, float], ...]
+    ranges: tuple[float, ...]
+    max_range: float
+
+
 @dataclass(frozen=True)
 class MotorLoads:
     """What the motor controllers report: drive-wheel torque and the brush roll's load."""
@@ -134,4 +167,8 @@ class RobotIO(Protocol):
 
     def motor_loads(self) -> MotorLoads:
         """Drive-wheel torques and the brush roll's load."""
+        ...
+
+    def cliff_sensors(self) -> CliffScan:
+        """The downward cliff sensors' ranges now."""
         ...

@@ -32,6 +32,9 @@ class FailureReason(StrEnum):
     """No progress within a cell of a cable."""
     STUCK_ON_OBJECT = "stuck_on_object"
     """No progress within a cell of an object the map does not show (a box)."""
+    FELL_OFF_CLIFF = "fell_off_cliff"
+    """Tipped, or no wheel on the floor, within a cell of a hole in the floor: it went over
+    the edge."""
     STUCK = "stuck"
     """No progress anywhere else."""
     CELLS_MISSED = "cells_missed"
@@ -131,12 +134,14 @@ class Referee:
                     self._tipped_since = now
                 if now - self._tipped_since >= self.tilt_hold_s:
                     reason = FailureReason.WHEELS_OFF_GROUND
-                    if not tilted:
+                    label = self._label(cell)
+                    if label is FailureReason.FELL_OFF_CLIFF:
+                        # Tipped or hanging beside a hole: it went over the edge.
+                        reason = label
+                    elif not tilted and label is not FailureReason.STUCK:
                         # Upright but no wheel on the floor: beached on a threshold or cable
                         # counts as stuck there; anywhere else the wheels are off the ground.
-                        label = self._label(cell)
-                        if label is not FailureReason.STUCK:
-                            reason = label
+                        reason = label
                     return Verdict(
                         reason,
                         now,

@@ -14,19 +14,21 @@ import numpy as np
 
 from app.anomalies.box import Box
 from app.anomalies.cable import Cable
+from app.anomalies.cliff import Cliff
 from app.anomalies.doorway import DoorThreshold, StripPlacement
 from app.anomalies.flip import Flip
 
-AnomalySpec = DoorThreshold | Cable | Flip | Box
+AnomalySpec = DoorThreshold | Cable | Flip | Box | Cliff
 
 
 @dataclass(frozen=True)
 class ActiveAnomaly:
     """An anomaly present in the simulation, as listed by `Simulator.anomalies()`.
 
-    `vertices` is the live shape of an anomaly that moves with the physics, (N, 3) world
-    points: a cable's vertices, a box's four top corners (a viewer draws them, the referee
-    labels from them); `strip` is a threshold's placement; both are None for the other kinds.
+    `vertices` is the shape of an anomaly now, (N, 3) world points: a cable's vertices and a
+    box's four top corners as the physics moved them, a hole's rim (a viewer draws them, the
+    referee labels from them); `strip` is a threshold's placement; both are None for the other
+    kinds.
     """
 
     id: int

@@ -1,18 +1,19 @@
 """MuJoCo bodies of the anomalies: what each kind adds to the live spec, and its book-keeping.
 
 One builder per anomaly kind (`BUILDERS`, keyed by spec type) edits the simulator's `MjSpec` (a
-threshold's ridge or step, a cable's flexcomp, a box's free body; a flip adds no body, only a
-torque) and returns the `AnomalyRecord` the simulator keeps of it. Each builder validates before
-it edits, so a refused spec leaves the simulation unchanged. The functions after the builders
-read an active anomaly back out of the live model (a cable's vertices, a box's outline), sum the
-flips' torques, move a pose off the thresholds, and take an anomaly out of the spec again.
+threshold's ridge or step, a cable's flexcomp, a box's free body, a cliff's hole in the floor;
+a flip adds no body, only a torque) and returns the `AnomalyRecord` the simulator keeps of it.
+Each builder validates before it edits, so a refused spec leaves the simulation unchanged. The
+functions after the builders read an active anomaly back out of the live model (a cable's
+vertices, a box's outline), sum the flips' torques, move a pose off the thresholds, and take an
+anomaly out of the spec again.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import mujoco
@@ -20,6 +21,7 @@ import numpy as np
 
 from app.anomalies.box import Box, box_corners, validate_box
 from app.anomalies.cable import Cable, cable_polyline, validate_cable
+from app.anomalies.cliff import Cliff, hole_square, validate_cliff
 from app.anomalies.doorway import DoorThreshold, threshold_strip, validate_threshold
 from app.anomalies.flip import Flip, validate_flip
 from app.maps import GridMap
@@ -27,6 +29,7 @@ from app.pipeline.robot_io import Pose2D
 from app.sim import anomalies as anomaly_geometry
 from app.sim import constants as names
 from app.sim.anomalies import ActiveAnomaly
+from app.sim.world import lay_floor
 
 
 @dataclass
@@ -41,6 +44,8 @@ class AnomalyRecord:
     flip_end_step: int | None = None
     flip_torque: np.ndarray | None = None
     box_body: str | None = None
+    hole: tuple[tuple[int, int], float] | None = None
+    """A cliff's (cell, depth): the floor is laid without that cell while the record lives."""
 
 
 @dataclass(frozen=True)
@@ -58,6 +63,8 @@ class BuildSite:
     timestep: float
     recompile: Callable[[], mujoco.MjModel]
     """Recompiles the edited spec into the live model, keeping the state; returns the model."""
+    holes: Mapping[tuple[int, int], float] = field(default_factory=dict)
+    """The holes already cut in the floor (cell -> depth), the other cliffs'."""
 
     @property
     def now(self) -> float:
@@ -153,6 +160,24 @@ def add_box(site: BuildSite, anomaly_id: int, spec: Box) -> AnomalyRecord:
     return AnomalyRecord(active=active, body_names=(body_name,), box_body=body_name)
 
 
+def add_cliff(site: BuildSite, anomaly_id: int, spec: Cliff) -> AnomalyRecord:
+    """Cut the cell out of the floor (`lay_floor` with one more hole)."""
+    validate_cliff(site.grid, spec)
+    if spec.cell in site.holes:
+        raise ValueError(f"cliff: cell {list(spec.cell)} already has a hole")
+    x0, y0, x1, y1 = hole_square(site.grid, spec.cell)
+    inside = x0 <= site.robot.x <= x1 and y0 <= site.robot.y <= y1
+    outline = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
+    if inside:
+        raise ValueError("cliff: the robot stands on that cell")
+    _check_clearance(site, outline, 0.0, "cliff")
+    lay_floor(site.mjspec, site.grid, {**site.holes, spec.cell: spec.depth_m})
+    site.recompile()
+    rim = np.column_stack([outline[:4], np.zeros(4)])
+    active = ActiveAnomaly(id=anomaly_id, spec=spec, added_at=site.now, vertices=rim)
+    return AnomalyRecord(active=active, hole=(spec.cell, spec.depth_m))
+
+
 def add_flip(site: BuildSite, anomaly_id: int, spec: Flip) -> AnomalyRecord:
     """A flip edits no spec: its record carries a torque the simulator applies until its end
     step (see `total_flip_torque`)."""
@@ -172,6 +197,7 @@ BUILDERS: dict[type, Callable[[BuildSite, int, Any], AnomalyRecord]] = {
     Cable: add_cable,
     Flip: add_flip,
     Box: add_box,
+    Cliff: add_cliff,
 }
 """The builder of each simulator spec type."""
 

@@ -38,6 +38,10 @@ JAM_EQUALITY = "brush_jam"
 
 # World.
 FLOOR_GEOM = "floor"
+FLOOR_TILE_PREFIX = "floor_tile_"
+"""The floor as boxes around the holes of cliffs (see `app.sim.world.lay_floor`)."""
+PIT_PREFIX = "pit_"
+"""The floor of a hole, below the floor."""
 WALL_BODY = "walls"
 WALL_GEOM = "wall_{index}"
 DOCK_GEOM = "dock_pad"

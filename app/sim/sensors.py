@@ -1,7 +1,8 @@
 """Sensor models of the simulated vacuum that need more than one MuJoCo sensor read.
 
 The planar lidar (rays cast round the lidar site), the forward floor-ranging array (the rays
-of a line-laser obstacle sensor, cast into the world geoms and the cable flexes), the brush
+of a line-laser obstacle sensor, cast into the world geoms and the cable flexes), the cliff
+sensors, the brush
 roll's load (from real contact and constraint quantities) and the localisation error added to
 the pose. The `Simulator` owns one of each and decides when they sample; every function here
 only reads `MjData`, so sampling a sensor can never change the physics. docs/simulation.md
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from app.pipeline.robot_io import FloorScan, LidarScan
+from app.pipeline.robot_io import CliffScan, FloorScan, LidarScan
 from app.sim import constants as names
 
 
@@ -245,6 +246,32 @@ class FloorRanger:
             )
             if 0.0 <= d < dist[i]:
                 dist[i] = d
+
+
+class CliffSensors:
+    """The downward cliff sensors: one ray per sensor straight down the body's -z, into the
+    floor and anything on it (`FLOOR_SCAN_GEOMGROUP`); no floor within `max_range` reads
+    `max_range`. A real cliff sensor is an infrared range finder with a short reach; this one
+    is noise-free and reads the current kinematics whenever asked (it draws no random numbers),
+    and it does not see cables (flexes), which lie on the floor and would only read nearer.
+    """
+
+    def __init__(self, positions: tuple[tuple[float, float, float], ...], max_range: float) -> None:
+        self.positions = positions
+        self.max_range = max_range
+        self._local = np.asarray(positions, dtype=float)
+        self._geomgroup = np.asarray(names.FLOOR_SCAN_GEOMGROUP, dtype=np.uint8)
+        self._geomid = np.zeros(1, dtype=np.int32)
+
+    def read(self, model: mujoco.MjModel, data: mujoco.MjData, body_id: int) -> CliffScan:
+        rot = data.xmat[body_id].reshape(3, 3)
+        down = -rot[:, 2].copy()
+        origins = data.xpos[body_id] + self._local @ rot.T
+        ranges = []
+        for origin in origins:
+            d = mujoco.mj_ray(model, data, origin, down, self._geomgroup, 1, -1, self._geomid)
+            ranges.append(self.max_range if d < 0 or d > self.max_range else float(d))
+        return CliffScan(self.positions, tuple(ranges), self.max_range)
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:

@@ -30,14 +30,31 @@ import numpy as np
 from app.anomalies.flip import Flip
 from app.geometry import tilt_from_quat, wrap_angle
 from app.maps import GridMap
-from app.pipeline.robot_io import Contacts, FloorScan, ImuReading, LidarScan, MotorLoads, Pose2D
+from app.pipeline.robot_io import (
+    CLIFF_SENSOR_POSITIONS,
+    CLIFF_SENSOR_RANGE_M,
+    CliffScan,
+    Contacts,
+    FloorScan,
+    ImuReading,
+    LidarScan,
+    MotorLoads,
+    Pose2D,
+)
 from app.sim import builders
 from app.sim import constants as names
 from app.sim.anomalies import ActiveAnomaly, AnomalySpec
 from app.sim.brush import BRUSH_CHECK_STEPS, FAR_CHECK_STEPS, BrushJam
 from app.sim.robot import VacuumParams, add_vacuum
-from app.sim.sensors import FloorRanger, FloorRangerConfig, Lidar, PoseError, brush_load
-from app.sim.world import WallBox, add_world, wall_boxes
+from app.sim.sensors import (
+    CliffSensors,
+    FloorRanger,
+    FloorRangerConfig,
+    Lidar,
+    PoseError,
+    brush_load,
+)
+from app.sim.world import WallBox, add_world, lay_floor, wall_boxes
 
 TIMESTEP = 0.002
 """Physics step, seconds (implicitfast)."""
@@ -176,6 +193,7 @@ class Simulator:
             noise_std=floor_noise_std,
             rng=_stream(seed, FLOOR_SCAN_STREAM),
         )
+        self._cliff = CliffSensors(CLIFF_SENSOR_POSITIONS, CLIFF_SENSOR_RANGE_M)
         self._pose_error = PoseError(
             pose_noise_m,
             heading_noise_rad,
@@ -309,6 +327,10 @@ class Simulator:
         )
 
     # -- commands and stepping -------------------------------------------------------------------
+    def cliff_sensors(self) -> CliffScan:
+        """The four downward cliff sensors' ranges now (cast on demand: four rays)."""
+        return self._cliff.read(self.model, self.data, self._ids.robot_body)
+
     def set_wheel_speeds(self, left: float, right: float) -> None:
         """Tyre speeds (m/s) of the left and right wheel, clipped to the motor's range."""
         limit = self.params.max_wheel_speed
@@ -474,6 +496,7 @@ class Simulator:
             step=self._steps,
             timestep=TIMESTEP,
             recompile=self._recompile,
+            holes=self._holes(),
         )
         record = build(site, anomaly_id, spec)
         self._next_id += 1
@@ -493,8 +516,16 @@ class Simulator:
             self.release_entanglement()
         if record.flip_torque is not None:
             self._apply_flip_torques()
-        if builders.remove_from_spec(self._spec, record):
+        edited = builders.remove_from_spec(self._spec, record)
+        if record.hole is not None:
+            lay_floor(self._spec, self.grid, self._holes())
+            edited = True
+        if edited:
             self._recompile()
+
+    def _holes(self) -> dict[tuple[int, int], float]:
+        """The cliffs' holes in the floor now (cell -> depth)."""
+        return {r.hole[0]: r.hole[1] for r in self._records.values() if r.hole is not None}
 
     def anomalies(self) -> list[ActiveAnomaly]:
         """Active anomalies; a cable comes with its current vertex positions."""

@@ -10,12 +10,13 @@ column offsets, so "near" is a square neighbourhood).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-from app.maps import GridMap
+from app.maps import Cell, GridMap
 from app.sim import constants as names
 
 
@@ -97,19 +98,7 @@ def wall_boxes(grid: GridMap, *, height: float = 0.4, keep_within: float = 0.5) 
 
 def add_world(spec: mujoco.MjSpec, grid: GridMap, boxes: list[WallBox]) -> None:
     """Add floor, walls and the dock pad (a visual-only decal) to `spec`'s world body."""
-    ox, oy = grid.origin
-    width = grid.pixel_free.shape[1] * grid.resolution
-    depth = grid.pixel_free.shape[0] * grid.resolution
-    spec.worldbody.add_geom(
-        name=names.FLOOR_GEOM,
-        type=mujoco.mjtGeom.mjGEOM_PLANE,
-        size=[width / 2 + 1.0, depth / 2 + 1.0, 0.1],
-        pos=[ox + width / 2, oy + depth / 2, 0.0],
-        contype=names.COLLIDE_SOLID,
-        conaffinity=names.COLLIDE_SOLID,
-        group=names.GROUP_DECOR,
-        rgba=[0.82, 0.78, 0.7, 1.0],
-    )
+    lay_floor(spec, grid, {})
     for index, box in enumerate(boxes):
         spec.worldbody.add_geom(
             name=names.WALL_GEOM.format(index=index),
@@ -132,3 +121,69 @@ def add_world(spec: mujoco.MjSpec, grid: GridMap, boxes: list[WallBox]) -> None:
         group=names.GROUP_DECOR,
         rgba=[0.2, 0.6, 0.3, 1.0],
     )
+
+
+FLOOR_MARGIN_CELLS = 3
+"""How far the floor reaches beyond the map's cells (about a metre), as the plane's size did."""
+TILE_DEPTH_M = 1.0
+"""Floor tiles reach this far down, as deep as the deepest hole, so a hole has walls all the way
+to its bottom and nothing can slide under the floor beside it."""
+
+
+def lay_floor(spec: mujoco.MjSpec, grid: GridMap, holes: Mapping[Cell, float]) -> None:
+    """(Re)lay the floor of `spec`: one plane without holes; with holes (cell -> depth, m) the
+    floor is boxes around them, merged by greedy rectangles, and each hole has its own floor
+    `depth` down.
+
+    A plane has no holes (MuJoCo planes are infinite for collision), so the floor becomes solid
+    boxes only where a hole needs it: a map without one keeps the plane its calibration was
+    measured on.
+    """
+    for geom in list(spec.worldbody.geoms):
+        if geom.name == names.FLOOR_GEOM or geom.name.startswith(
+            (names.FLOOR_TILE_PREFIX, names.PIT_PREFIX)
+        ):
+            spec.delete(geom)
+    floor = {
+        "contype": names.COLLIDE_SOLID,
+        "conaffinity": names.COLLIDE_SOLID,
+        "group": names.GROUP_DECOR,
+        "rgba": [0.82, 0.78, 0.7, 1.0],
+    }
+    if not holes:
+        ox, oy = grid.origin
+        width = grid.pixel_free.shape[1] * grid.resolution
+        depth = grid.pixel_free.shape[0] * grid.resolution
+        spec.worldbody.add_geom(
+            name=names.FLOOR_GEOM,
+            type=mujoco.mjtGeom.mjGEOM_PLANE,
+            size=[width / 2 + 1.0, depth / 2 + 1.0, 0.1],
+            pos=[ox + width / 2, oy + depth / 2, 0.0],
+            **floor,
+        )
+        return
+    m = FLOOR_MARGIN_CELLS
+    solid = np.ones((grid.rows + 2 * m, grid.cols + 2 * m), dtype=bool)
+    for r, c in holes:
+        solid[r + m, c + m] = False
+    half = grid.cell_size / 2
+    for index, (r0, c0, r1, c1) in enumerate(greedy_rectangles(solid)):
+        # Corners of the rectangle: the top-left cell's and the bottom-right cell's centres.
+        x0, y0 = grid.cell_to_world((r0 - m, c0 - m))
+        x1, y1 = grid.cell_to_world((r1 - 1 - m, c1 - 1 - m))
+        spec.worldbody.add_geom(
+            name=f"{names.FLOOR_TILE_PREFIX}{index}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[(x1 - x0) / 2 + half, abs(y0 - y1) / 2 + half, TILE_DEPTH_M / 2],
+            pos=[(x0 + x1) / 2, (y0 + y1) / 2, -TILE_DEPTH_M / 2],
+            **floor,
+        )
+    for index, (cell, hole_depth) in enumerate(sorted(holes.items())):
+        x, y = grid.cell_to_world(cell)
+        spec.worldbody.add_geom(
+            name=f"{names.PIT_PREFIX}{index}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[half, half, 0.05],
+            pos=[x, y, -hole_depth - 0.05],
+            **{**floor, "rgba": [0.25, 0.22, 0.2, 1.0]},
+        )

@@ -20,6 +20,7 @@ from app.pipeline.behaviour.executor import Executor
 from app.pipeline.detection.bank import DetectorBank, build_detectors
 from app.pipeline.detection.base import Cause, Detection, DetectionSource, Observation
 from app.pipeline.detection.cable import BrushLoadDetector, CableDetector
+from app.pipeline.detection.cliff import CliffDetector
 from app.pipeline.detection.floor import FloorProfile, WallProximity, floor_points
 from app.pipeline.detection.oracle import OracleDetector
 from app.pipeline.detection.progress import ProgressChecker
@@ -483,6 +484,7 @@ def test_the_registry_in_each_mode_has_exactly_the_detectors_named():
         Cause.HIGH_CENTRED: HighCentredDetector,
         Cause.DOORWAY_BOUNDARY: OracleDetector,
         Cause.CABLE: OracleDetector,
+        Cause.SHEAR_CLIFF: OracleDetector,
         Cause.NO_PROGRESS: ProgressChecker,
     }
     # No argument is oracle mode. A lift counts only while tilted there too: an upright robot
@@ -502,6 +504,7 @@ def test_the_registry_in_each_mode_has_exactly_the_detectors_named():
         "cable": CableDetector,
         "brush_load": BrushLoadDetector,
         "high_centred": HighCentredDetector,
+        "cliff": CliffDetector,
         "progress": ProgressChecker,
     }
     assert all(sensors.oracle(cause) is None for cause in Cause)

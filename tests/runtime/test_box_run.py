@@ -45,7 +45,7 @@ def test_without_the_pipeline_the_robot_stalls_against_the_box(map_path):
 @pytest.mark.parametrize("detection", ["oracle", "detectors"])
 def test_with_the_pipeline_it_routes_around_and_reports_the_cell(map_path, detection):
     result = run(map_path, pipeline=True, detection=detection)
-    assert result["success"], result["detail"]
+    assert result["success"], result
     assert result["blocked_cells"] == [[4, 6]]
     assert result["not_cleanable_cells"] == [[4, 6]]
     assert result["cleanable_coverage"] == 1.0

@@ -24,6 +24,7 @@ from app.pipeline.detection.base import (
     Observation,
 )
 from app.pipeline.detection.cable import BrushLoadDetector, CableDetector
+from app.pipeline.detection.cliff import CliffDetector
 from app.pipeline.detection.oracle import InjectedAnomaly, OracleDetector
 from app.pipeline.detection.progress import ProgressChecker
 from app.pipeline.detection.ridges import RidgeSensor
@@ -137,6 +138,7 @@ DETECTOR_REGISTRY: dict[str, dict[str, DetectorFactory]] = {
         Cause.HIGH_CENTRED: lambda ctx: HighCentredDetector(),
         Cause.DOORWAY_BOUNDARY: lambda ctx: OracleDetector(Cause.DOORWAY_BOUNDARY, ctx.anomalies),
         Cause.CABLE: lambda ctx: OracleDetector(Cause.CABLE, ctx.anomalies),
+        Cause.SHEAR_CLIFF: lambda ctx: OracleDetector(Cause.SHEAR_CLIFF, ctx.anomalies),
         # No oracle knows an error nobody listed: the progress checker watches in both modes.
         Cause.NO_PROGRESS: lambda ctx: ProgressChecker(ctx.grid),
     },
@@ -146,11 +148,12 @@ DETECTOR_REGISTRY: dict[str, dict[str, DetectorFactory]] = {
         "cable": lambda ctx: CableDetector(ctx.ridges()),
         "brush_load": lambda ctx: BrushLoadDetector(ctx.map()),
         "high_centred": lambda ctx: HighCentredDetector(),
+        "cliff": lambda ctx: CliffDetector(ctx.map()),
         "progress": lambda ctx: ProgressChecker(ctx.map()),
     },
 }
 """The registry: detection mode -> detector name -> how to build it. Causes without a detector
-in a mode (shear_cliff, ...) can still be injected."""
+in a mode (small_surface_change, ...) can still be injected."""
 
 
 def build_detectors(

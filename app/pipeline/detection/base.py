@@ -17,6 +17,7 @@ from typing import Any, Protocol
 
 from app.maps import Cell, GridMap
 from app.pipeline.robot_io import (
+    CliffScan,
     Contacts,
     FloorScan,
     ImuReading,
@@ -151,9 +152,9 @@ class Observation:
 
     `planned_cells` are the next cells the executor will drive to, nearest first (the targets
     of the coming MOVE instructions or the cells of the current GO_TO path); the robot's own
-    cell is not included. `floor_scan` and `motor_loads` are None unless the observation was
-    read with `sensing=True`; `wheel_drop` and `odometry` are always read (None only in
-    observations built by hand).
+    cell is not included. `floor_scan`, `motor_loads`, `lidar` and `cliff` are None unless the
+    observation was read with `sensing=True`; `wheel_drop` and `odometry` are always read (None
+    only in observations built by hand).
     """
 
     tick: int
@@ -171,6 +172,8 @@ class Observation:
     lidar: LidarScan | None = None
     """The planar lidar's latest scan (with `sensing`): the ridge sensor takes what it sees off
     the map's walls for objects, whose faces the floor array would read as ridges."""
+    cliff: CliffScan | None = None
+    """The downward cliff sensors (with `sensing`)."""
     goal_active: bool | None = None
     """The executor is driving a coverage goal (the progress checker's clock runs only then);
     None in observations built by hand."""
@@ -190,9 +193,9 @@ class Observation:
 
         The wheel-drop switches and the odometry are always read: they are cheap, and the
         high-centred detector needs them in every mode (without it a stranding looks like a
-        flip). With `sensing` it also reads the floor array and the motor loads, which the
-        other sensor detectors need; off, those stay None (the oracle detectors do without, and
-        the floor array's cast is not free).
+        flip). With `sensing` it also reads the floor array, the motor loads, the lidar and the
+        cliff sensors, which the other sensor detectors need; off, those stay None (the oracle
+        detectors do without, and the floor array's cast is not free).
         """
         pose = robot.pose()
         return cls(
@@ -208,6 +211,7 @@ class Observation:
             motor_loads=robot.motor_loads() if sensing else None,
             odometry=robot.odometry(),
             lidar=robot.lidar() if sensing else None,
+            cliff=robot.cliff_sensors() if sensing else None,
             goal_active=goal_active,
         )
 

@@ -1,0 +1,140 @@
+"""Cliff: a drop-off in the floor (a stair edge), the floor missing under one cell.
+
+app/sim cuts a real hole in the MuJoCo floor under the cell, with the storey below `depth_m`
+down: a robot that drives over the edge falls in (the referee's `fell_off_cliff`). The robot
+senses it with the downward cliff sensors at its front (real vacuums carry four): a sensor over
+the hole reads no floor within its range, and the pipeline answers `shear_cliff` by backing
+away and marking the cell no-go.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from app.anomalies.base import (
+    AnomalyEntry,
+    AnomalyKind,
+    Drawing,
+    KindContext,
+    Placement,
+    PlacementError,
+    PlacementRequest,
+    check_floor_cell,
+    check_request_cell,
+    optional_number,
+    outline_drawing,
+)
+from app.anomalies.box import boxes_ahead
+from app.maps import Cell, GridMap
+
+
+@dataclass(frozen=True)
+class Cliff:
+    """The floor of `cell` missing, the floor below `depth_m` down (a stair is ~0.18 m)."""
+
+    kind: ClassVar[str] = "cliff"
+
+    cell: Cell
+    depth_m: float = 0.25
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "cell", (int(self.cell[0]), int(self.cell[1])))
+
+
+MIN_DEPTH_M = 0.08
+"""Shallower than this is a step, not a cliff: the cliff sensors' range is shorter than it."""
+MAX_DEPTH_M = 1.0
+
+
+def validate_cliff(grid: GridMap, spec: Cliff) -> None:
+    what = "cliff"
+    check_floor_cell(grid, spec.cell, what)
+    if not MIN_DEPTH_M <= spec.depth_m <= MAX_DEPTH_M:
+        raise ValueError(
+            f"{what}: depth_m must be in [{MIN_DEPTH_M}, {MAX_DEPTH_M}] m, got {spec.depth_m}"
+        )
+
+
+def hole_square(grid: GridMap, cell: Cell) -> tuple[float, float, float, float]:
+    """The hole of `cell` in world metres: (x0, y0, x1, y1), the whole cell."""
+    x, y = grid.cell_to_world(cell)
+    half = grid.cell_size / 2
+    return (x - half, y - half, x + half, y + half)
+
+
+class CliffKind(AnomalyKind):
+    """A hole in the floor of one cell; the robot must never drive into it."""
+
+    name: ClassVar[str] = "cliff"
+    label: ClassVar[str] = "Cliff"
+    description: ClassVar[str] = "A drop-off (a stair edge): the floor of one cell is missing"
+    placement: ClassVar = "cell"
+    cells_from: ClassVar = "reachable"
+    max_cells: ClassVar[int] = 1
+    auto_place: ClassVar[bool] = True
+    cause: ClassVar[str] = "shear_cliff"
+    failure_label: ClassVar[str] = "fell_off_cliff"
+    colour: ClassVar[str] = "#111827"
+    cells_key: ClassVar[str | None] = "cell"
+    params: ClassVar[Mapping[str, str]] = {"depth_m": "how far down the floor below is, metres"}
+
+    def parse_params(self, value: Mapping[str, Any], where: str) -> dict[str, Any]:
+        depth = optional_number(value.get("depth_m"), f"{where}.depth_m", positive=True)
+        return {} if depth is None else {"depth_m": depth}
+
+    def sim_spec(self, entry: AnomalyEntry, *, validate_on: GridMap | None = None) -> Cliff:
+        if len(entry.cells) != 1:
+            raise ValueError(f"cliff: needs exactly one cell, got {len(entry.cells)}")
+        depth = entry.param("depth_m")
+        spec = Cliff(entry.cells[0]) if depth is None else Cliff(entry.cells[0], depth_m=depth)
+        if validate_on is not None:
+            validate_cliff(validate_on, spec)
+        return spec
+
+    def oracle_cells(
+        self, ctx: KindContext, entry: AnomalyEntry, vertices: Any | None
+    ) -> tuple[Cell, ...] | None:
+        return entry.cells
+
+    def place(self, ctx: KindContext, request: PlacementRequest) -> Placement:
+        assert request.cell is not None
+        cell = check_request_cell(ctx.grid, request.cell, "cell")
+        return Placement(
+            AnomalyEntry.make(self.name, [cell]), (cell,), f"cliff (hole) at {list(cell)}"
+        )
+
+    def place_on_route(
+        self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
+    ) -> Placement:
+        for placement in self.route_candidates(ctx, route, at_s=at_s):
+            return placement
+        raise PlacementError(  # pragma: no cover - route_candidates raises first
+            "type: no cell ahead for a cliff", field="type"
+        )
+
+    def route_candidates(
+        self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
+    ) -> Iterator[Placement]:
+        # The cells a box may stand on (not the dock, the robot's cell or a doorway: a hole in
+        # a doorway would cut a room off) are the cells a hole may open in.
+        found = False
+        for cell, index in boxes_ahead(ctx, route):
+            found = True
+            yield Placement(
+                AnomalyEntry.make(self.name, [cell], at_s=at_s),
+                (cell,),
+                f"cliff (hole) on the route {index} cells ahead, at {list(cell)}",
+            )
+        if not found:
+            raise PlacementError(
+                "type: no cell a few cells ahead on the route for a cliff; give 'cell'",
+                field="type",
+            )
+
+    def drawing(self, active: Any) -> Drawing:
+        return outline_drawing(active)
+
+
+CLIFF = CliffKind()
