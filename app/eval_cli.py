@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from app.eval.matrix import DETECTIONS, build_matrix
+from app.eval.matrix import DETECTIONS, build_matrix, extra_cases
 from app.maps import MapError, bundled_map_names, load_map
 
 EXIT_OK = 0
@@ -51,6 +51,12 @@ def register(subparsers: Any) -> None:
         "--repeat", type=int, default=1, help="seeds per cell (placements jittered after the first)"
     )
     parser.add_argument("--detection", choices=(*DETECTIONS, "both"), default="oracle")
+    parser.add_argument(
+        "--extra-cases",
+        default="",
+        help="comma-separated anomaly kinds beyond the dissertation's, each run with the "
+        f"pipeline off and on (known: {', '.join(extra_cases())})",
+    )
     parser.add_argument("--no-store", action="store_true", help="do not write the run store")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNGs")
     # A subset of the matrix, for tests and quick looks: "off:none,on:doorway".
@@ -75,7 +81,12 @@ def main(args: argparse.Namespace) -> int:
             print(f"error: --maps: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
     detections = list(DETECTIONS) if args.detection == "both" else [args.detection]
-    cases = build_matrix(maps, detections, repeat=args.repeat, seed=args.seed)
+    extras = [e.strip() for e in args.extra_cases.split(",") if e.strip()]
+    try:
+        cases = build_matrix(maps, detections, repeat=args.repeat, seed=args.seed, extras=extras)
+    except ValueError as exc:
+        print(f"error: --extra-cases: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     if args.only:
         wanted = {tuple(item.split(":")) for item in args.only.split(",")}
         cases = [c for c in cases if (c.mode, c.anomaly) in wanted or c.is_placement_run]

@@ -3,11 +3,13 @@
 Chapter 5: the pipeline off with no anomaly, the wheels off the ground (a flip), a doorway
 threshold, a cable and all three; the pipeline on without replanning with the same five; the
 pipeline on with replanning for the recoveries that leave the route (doorway and cable) and its
-own no-anomaly baseline. Thirteen runs. Pure: cases and scenario dicts, no simulator.
+own no-anomaly baseline. Thirteen runs, plus two (off and on) for each extra case: an anomaly
+kind beyond the dissertation's (a box, a cliff). Pure: cases and scenario dicts, no simulator.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +25,18 @@ MATRIX: dict[str, tuple[str, ...]] = {
 }
 """The anomalies each mode is run with (Tables 6.1, 6.2 and 6.3)."""
 DETECTIONS = ("oracle", "detectors")
+EXTRA_MODES = ("off", "on")
+"""What an extra case (`--extra-cases`) is run with: the pipeline off, to show the failure, and
+on, to show the recovery."""
+
+
+def extra_cases() -> tuple[str, ...]:
+    """The anomaly kinds beyond the dissertation's that an evaluation may add as cases: every
+    registered kind the server can place on the route by itself, but the matrix's own."""
+    from app.anomalies import ANOMALY_KINDS
+
+    own = {"doorway", "cable", "flip"}
+    return tuple(n for n, k in ANOMALY_KINDS.items() if k.auto_place and n not in own)
 
 
 @dataclass(frozen=True)
@@ -62,15 +76,25 @@ def map_label(map_ref: str) -> str:
 
 
 def build_matrix(
-    maps: list[str], detections: list[str], *, repeat: int = 1, seed: int = 0
+    maps: list[str],
+    detections: list[str],
+    *,
+    repeat: int = 1,
+    seed: int = 0,
+    extras: Sequence[str] = (),
 ) -> list[Case]:
-    """Every case, placement runs first within each map, seeds `seed .. seed + repeat - 1`."""
+    """Every case, placement runs first within each map, seeds `seed .. seed + repeat - 1`;
+    each of `extras` (anomaly kinds of `extra_cases()`) adds a case per `EXTRA_MODES`."""
+    unknown = [e for e in extras if e not in extra_cases()]
+    if unknown:
+        raise ValueError(f"unknown extra case {unknown[0]!r} (known: {', '.join(extra_cases())})")
     cases = []
     for map_ref in maps:
         for k in range(repeat):
             for detection in detections:
                 for mode in MODES:
-                    for anomaly in MATRIX[mode]:
+                    anomalies = MATRIX[mode] + (tuple(extras) if mode in EXTRA_MODES else ())
+                    for anomaly in dict.fromkeys(anomalies):
                         cases.append(Case(map_ref, mode, detection, anomaly, seed + k, k))
     return sorted(cases, key=lambda c: (maps.index(c.map), c.repeat, not c.is_placement_run))
 

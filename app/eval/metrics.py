@@ -26,6 +26,7 @@ COLUMNS = (
     "sim_time_s", "wall_time_s", "real_time_factor", "coverage", "overhead_s",
     "overhead_per_cell_s", "recovery_cells", "nominal_s_per_cell", "overhead_ratio",
     "latency_s", "ack_wait_s", "overhead_excl_ack_s", "recoveries", "note", "scenario", "plot",
+    "blocked_cells", "cleanable_coverage",
 )  # fmt: skip
 """results.json / results.csv columns, in order."""
 

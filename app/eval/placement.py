@@ -7,7 +7,9 @@ Three rules, all pure (a map and the path the robot drove in, placements out):
   is met square on, since then a threshold cannot strand the robot;
 - a **6-cell cable** laid from a cell of the route into open floor the route has not cleaned
   yet, perpendicular to the route's direction there, so the robot meets it head on;
-- a **flip** shortly after the start.
+- a **flip** shortly after the start;
+- an **extra case** (a box, a cliff: `--extra-cases`) where its kind would put it ahead on the
+  route, 8 or more cells from the dock.
 
 The path comes from the no-anomaly run with the pipeline off (the first row of each map's
 matrix): it is what the follower really drives, corner cutting included, so the approach angles
@@ -17,10 +19,11 @@ a rule (the jitter of `--repeat`); with `rng=None` the first candidate is taken.
 
 from __future__ import annotations
 
+import itertools
 import math
 import random
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 
 from app.anomalies.doorway import threshold_strip
 from app.maps import Cell, Doorway, GridMap, find_doorways
@@ -71,29 +74,29 @@ class MapPlacements:
     """Set when the route meets every doorway square on (no shallow crossing to place on)."""
     missing: tuple[str, ...] = ()
     """Why a placement could not be made, one sentence each."""
+    extras: Mapping[str, AnomalyPlacement | None] = field(default_factory=dict)
+    """The extra cases' placements, by anomaly kind (None: could not be placed)."""
 
-    def for_anomaly(self, anomaly: str) -> list[dict] | None:
-        """The scenario anomalies of a matrix column, or None when one is missing."""
-        parts = {
+    def _parts(self, anomaly: str) -> list[AnomalyPlacement | None]:
+        if anomaly not in ("none", "flip", "doorway", "cable", "mixture"):
+            return [self.extras.get(anomaly)]
+        return {
             "none": [],
             "flip": [self.flip],
             "doorway": [self.doorway],
             "cable": [self.cable],
             "mixture": [self.flip, self.doorway, self.cable],
         }[anomaly]
+
+    def for_anomaly(self, anomaly: str) -> list[dict] | None:
+        """The scenario anomalies of a matrix column, or None when one is missing."""
+        parts = self._parts(anomaly)
         if any(p is None for p in parts):
             return None
         return [p.anomaly for p in parts if p is not None]
 
     def reasons(self, anomaly: str) -> str:
-        parts = {
-            "none": [],
-            "flip": [self.flip],
-            "doorway": [self.doorway],
-            "cable": [self.cable],
-            "mixture": [self.flip, self.doorway, self.cable],
-        }[anomaly]
-        return "; ".join(p.reason for p in parts if p is not None)
+        return "; ".join(p.reason for p in self._parts(anomaly) if p is not None)
 
 
 def strip_crossings(grid: GridMap, path: Sequence[Point]) -> list[Crossing]:
@@ -241,10 +244,50 @@ def place_flip(rng: random.Random | None = None) -> AnomalyPlacement:
     return AnomalyPlacement({"type": "flip", "at_s": at_s}, f"flip at {at_s:.0f} s")
 
 
+EXTRA_FIRST_CELL = 8
+"""An extra case's anomaly goes on the route at least this many cells from the dock, clear of
+the start (as `bench/recovery.py` places its box)."""
+
+
+def place_extra(
+    grid: GridMap, route: Sequence[Cell], kind_name: str, rng: random.Random | None = None
+) -> AnomalyPlacement | None:
+    """An anomaly of an extra case on the no-anomaly run's route: the kind's own choice of
+    place ahead on the route (`route_candidates`), from `EXTRA_FIRST_CELL` cells along; a
+    later repeat takes one of the first five at random. None when the kind finds none."""
+    from app.anomalies import ANOMALY_KINDS, KindContext, PlacementError
+
+    ctx = KindContext(grid, tuple(find_doorways(grid)))
+    kind = ANOMALY_KINDS[kind_name]
+    ahead = list(route[EXTRA_FIRST_CELL:])
+    dock = grid.dock
+    try:
+        # Not beside the dock: the robot starts there, and nothing may be built under it.
+        candidates = list(
+            itertools.islice(
+                (
+                    c
+                    for c in kind.route_candidates(ctx, ahead)
+                    if max(abs(r - d) for r, d in zip(c.cells[0], dock, strict=True)) > 1
+                ),
+                5,
+            )
+        )
+    except PlacementError:
+        return None
+    if not candidates:
+        return None
+    chosen = rng.choice(candidates) if rng is not None else candidates[0]
+    return AnomalyPlacement(kind.to_dict(chosen.entry), chosen.reason)
+
+
 def place_all(
-    grid: GridMap, path: Sequence[Point], rng: random.Random | None = None
+    grid: GridMap,
+    path: Sequence[Point],
+    rng: random.Random | None = None,
+    extras: Sequence[str] = (),
 ) -> MapPlacements:
-    """The map's three placements from the path of its no-anomaly run."""
+    """The map's three placements from the path of its no-anomaly run, and those of `extras`."""
     doorway, note = place_threshold(grid, path, rng)
     cable = place_cable(grid, path, rng)
     missing = []
@@ -253,7 +296,10 @@ def place_all(
         note = ""
     if cable is None:
         missing.append("cable: no 6 cells of open floor across the route")
-    return MapPlacements(doorway, cable, place_flip(rng), note, tuple(missing))
+    route = route_cells(grid, path)
+    placed = {name: place_extra(grid, route, name, rng) for name in extras}
+    missing += [f"{name}: no place for it on the route" for name, p in placed.items() if p is None]
+    return MapPlacements(doorway, cable, place_flip(rng), note, tuple(missing), placed)
 
 
 def placements_from_dict(data: dict) -> MapPlacements:

@@ -16,15 +16,21 @@ import random
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TextIO
 
 from app.eval.backends import Backend
-from app.eval.matrix import Case, case_anomalies, map_label, scenario_for
+from app.eval.matrix import ANOMALIES, Case, case_anomalies, map_label, scenario_for
 from app.eval.metrics import ack_wait_s, add_overheads, latency_s, recovery_cells
 from app.eval.output import write_json, write_results
-from app.eval.placement import MapPlacements, place_all, placements_from_dict
+from app.eval.placement import (
+    MapPlacements,
+    place_all,
+    place_extra,
+    placements_from_dict,
+    route_cells,
+)
 from app.maps import MAPS_DIR, GridMap, bundled_map_names, load_map
 
 SCENARIOS_FILE = "scenarios.json"
@@ -140,14 +146,21 @@ class Evaluation:
 
     def _place(self, case: Case, outcome: dict[str, Any]) -> MapPlacements | None:
         grid = self._grid(case.map)
+        extras = tuple(dict.fromkeys(c.anomaly for c in self.cases if c.anomaly not in ANOMALIES))
+        path = [tuple(p) for p in outcome.get("path") or []]
+        rng = random.Random(case.seed) if case.repeat else None
         by_hand = hand_placements(case.map) if case.repeat == 0 else None
         if by_hand is not None:
-            return by_hand
-        path = [tuple(p) for p in outcome.get("path") or []]
+            if not extras:
+                return by_hand
+            # The hand-chosen three, and the extra cases placed on the path as everywhere.
+            route = route_cells(grid, path)
+            placed = {name: place_extra(grid, route, name, rng) for name in extras}
+            gaps = tuple(f"{n}: no place for it on the route" for n, p in placed.items() if not p)
+            return replace(by_hand, extras=placed, missing=by_hand.missing + gaps)
         if len(path) < 2:
             return None
-        rng = random.Random(case.seed) if case.repeat else None
-        return place_all(grid, path, rng)
+        return place_all(grid, path, rng, extras)
 
     def _add_row(
         self, case: Case, outcome: dict[str, Any] | None, *, error: str | None = None
@@ -224,6 +237,8 @@ def base_row(
             latency_s=None,
             ack_wait_s=0.0,
             recoveries=0,
+            blocked_cells=0,
+            cleanable_coverage=0.0,
         )
         return row
     recoveries = result.get("recoveries", [])
@@ -238,6 +253,8 @@ def base_row(
         latency_s=latency_s(recoveries),
         ack_wait_s=ack_wait_s(result.get("interventions", [])),
         recoveries=len(recoveries),
+        blocked_cells=len(result.get("blocked_cells", [])),
+        cleanable_coverage=result.get("cleanable_coverage", result["coverage"]),
     )
     return row
 

@@ -46,6 +46,7 @@ def render_tables(rows: list[dict[str, Any]]) -> str:
             out += _mode_table(sub, mode)
         out += _overhead_table(sub)
         out += _extras(sub)
+        out += _extra_cases_table(sub)
     notes = sorted({(r["map"], r["anomaly"], r["note"]) for r in rows if r.get("note")})
     if notes:
         out += ["## Placements", ""]
@@ -215,6 +216,49 @@ def _extras(rows: list[dict[str, Any]]) -> list[str]:
     line("Wheels off ground overhead, s", values)
     out.append("")
     return out
+
+
+def _extra_cases_table(rows: list[dict[str, Any]]) -> list[str]:
+    """The extra cases (anomalies beyond the dissertation's), pipeline off and on."""
+    extras = list(dict.fromkeys(r["anomaly"] for r in rows if r["anomaly"] not in ANOMALY_TITLES))
+    if not extras:
+        return []
+    maps = _maps(rows)
+    out = [
+        "### Beyond the dissertation: other FMEA causes (`--extra-cases`)",
+        "",
+        "| | " + " | ".join(maps) + " |",
+        "|---" * (len(maps) + 1) + "|",
+    ]
+    for anomaly in extras:
+        out.append(f"| **{anomaly}** |" + " |" * len(maps))
+        for mode, label in (("off", "pipeline off"), ("on", "pipeline on")):
+            cells = [_cells(rows, mode, anomaly, name) for name in maps]
+            out.append(
+                f"| {label}: success (reason) | "
+                + " | ".join(f"{_success(c)} ({_reasons(c)})" for c in cells)
+                + " |"
+            )
+        cells = [_cells(rows, "on", anomaly, name) for name in maps]
+        out.append("| pipeline on: time | " + " | ".join(_time(c) for c in cells) + " |")
+        out.append(
+            "| pipeline on: coverage % (of cleanable cells), cells reported blocked | "
+            + " | ".join(
+                f"{_coverage(c)} ({_pct(_mean(r['cleanable_coverage'] for r in c))}), "
+                f"{_mean(r['blocked_cells'] for r in c):.0f}"
+                if c
+                else "-"
+                for c in cells
+            )
+            + " |"
+        )
+    out.append("")
+    return out
+
+
+def _mean(values: Any) -> float:
+    got = [float(v) for v in values if v is not None]
+    return sum(got) / len(got) if got else float("nan")
 
 
 # -- cell formatting ----------------------------------------------------------------------

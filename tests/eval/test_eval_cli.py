@@ -98,3 +98,38 @@ def test_ray_and_process_backends_give_the_same_rows(tmp_path):
     assert [{k: v for k, v in r.items() if k not in strip} for r in rows["process"]] == [
         {k: v for k, v in r.items() if k not in strip} for r in rows["ray"]
     ]
+
+
+ROOM = """
+##########
+#........#
+#........#
+#........#
+#.D......#
+##########
+"""
+
+
+def test_an_extra_case_runs_with_the_pipeline_off_and_on_and_gets_its_table(tmp_path):
+    map_path = tmp_path / "room.txt"
+    map_path.write_text(ROOM)
+    out = tmp_path / "out"
+    argv = ["eval", "--maps", str(map_path), "--out", str(out), "--jobs", "2", "--no-store",
+            "--no-plots", "--extra-cases", "cliff", "--only", "off:cliff,on:cliff"]  # fmt: skip
+    assert main(argv) == 0
+    rows = {r["mode"]: r for r in json.loads((out / "results.json").read_text()) if r["anomaly"]}
+    off, on = rows["off"], rows["on"]
+    assert off["anomaly"] == on["anomaly"] == "cliff"
+    assert not off["success"] and off["failure_reason"] == "fell_off_cliff"
+    assert on["success"] and on["cleanable_coverage"] == 1.0 and on["blocked_cells"] == 1
+    scenario = load_scenario(out / on["scenario"])
+    (cliff,) = scenario.anomalies
+    assert cliff.type == "cliff" and scenario.pipeline
+    tables = (out / "tables.md").read_text()
+    assert "Beyond the dissertation" in tables and "fell_off_cliff" in tables
+
+
+def test_an_unknown_extra_case_is_refused(tmp_path, capsys):
+    argv = ["eval", "--maps", "custom_house", "--out", str(tmp_path), "--extra-cases", "lava"]
+    assert main(argv) == 2
+    assert "unknown extra case 'lava' (known: box, cliff" in capsys.readouterr().err

@@ -4,8 +4,19 @@ from __future__ import annotations
 
 from collections import Counter
 
-from app.eval.matrix import Case, build_matrix, case_anomalies, map_label, scenario_for
-from app.eval.placement import AnomalyPlacement, MapPlacements
+import pytest
+
+from app.eval.matrix import (
+    Case,
+    build_matrix,
+    case_anomalies,
+    extra_cases,
+    map_label,
+    scenario_for,
+)
+from app.eval.placement import AnomalyPlacement, MapPlacements, place_all
+from app.maps import load_map
+from app.pipeline.planning.coverage import plan_coverage
 from app.scenario import Scenario
 
 
@@ -63,3 +74,29 @@ def test_map_labels():
     assert map_label("custom_house") == "custom_house"
     assert map_label("/x/aws-robomaker-bookstore-world/map.yaml") == "aws-robomaker-bookstore-world"
     assert map_label("/x/two_rooms.txt") == "two_rooms"
+
+
+def test_extra_cases_add_an_off_and_an_on_run_each():
+    cases = build_matrix(["a"], ["detectors"], extras=["cliff", "box"])
+    extra = sorted((c.mode, c.anomaly) for c in cases if c.anomaly in ("cliff", "box"))
+    assert extra == [("off", "box"), ("off", "cliff"), ("on", "box"), ("on", "cliff")]
+    assert len(cases) == 13 + 4
+    assert "box" in extra_cases() and "cliff" in extra_cases() and "cable" not in extra_cases()
+    with pytest.raises(ValueError, match="unknown extra case 'cable'"):
+        build_matrix(["a"], ["oracle"], extras=["cable"])
+
+
+def test_an_extra_case_is_placed_on_the_route_away_from_the_dock():
+    grid = load_map("custom_house")
+    route = plan_coverage(grid, grid.dock).cells
+    path = [grid.cell_to_world(c) for c in route]
+    placed = place_all(grid, path, extras=("cliff",))
+    (anomaly,) = placed.for_anomaly("cliff")
+    cell = tuple(anomaly["cell"])
+    assert anomaly["type"] == "cliff" and cell in route[8:]
+    assert max(abs(a - b) for a, b in zip(cell, grid.dock, strict=True)) > 1
+    assert "cliff" in placed.reasons("cliff")
+    # A case it could not place is refused with the reason, as the matrix's own are.
+    missing = MapPlacements(None, None, placed.flip, extras={"cliff": None})
+    anomalies, why = case_anomalies(Case("m", "on", "oracle", "cliff"), missing)
+    assert anomalies is None
