@@ -73,9 +73,11 @@ physics slows the simulation itself and would hide what the load does to it."""
 CAUSES = ("doorway_boundary", "wheels_off_ground")
 
 
-def rss_mib(pid: int) -> float:
+def rss_mib(pid: int, field: str = "VmRSS") -> float:
+    """A process's resident memory from /proc, MiB: VmRSS (all of it) or RssAnon (its heap and
+    stacks, without the pages of files such as shared libraries it has touched so far)."""
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
+        if line.startswith(f"{field}:"):
             return int(line.split()[1]) / 1024
     return float("nan")
 
@@ -304,10 +306,13 @@ def main() -> int:
             load = Load(base, run_id, args.rate)
             loaded: list[tuple[float, float, str]] = []
             rss: list[tuple[float, float]] = []
+            anon: list[tuple[float, float]] = []
             t_load = time.perf_counter()
 
             def sample_rss() -> None:
-                rss.append((time.perf_counter() - t_load, rss_mib(proc.pid)))
+                t = time.perf_counter() - t_load
+                rss.append((t, rss_mib(proc.pid)))
+                anon.append((t, rss_mib(proc.pid, "RssAnon")))
 
             sample_rss()
             with ViewerProcess(base, VIEWERS - SILENT_VIEWERS, SILENT_VIEWERS) as viewers:
@@ -348,6 +353,13 @@ def main() -> int:
         },
         {"name": "rss_every_10s", "value": [round(m, 1) for t, m in rss[::10]], "unit": "MiB"},
         {
+            "name": "rss_anon_slope_second_half",
+            "value": round(slope_per_minute(anon[len(anon) // 2 :]), 2),
+            "unit": "MiB/min",
+            "start": round(anon[0][1], 1),
+            "end": round(anon[-1][1], 1),
+        },
+        {
             "name": "websocket_messages",
             "value": messages,
             "readers": VIEWERS - SILENT_VIEWERS,
@@ -371,6 +383,9 @@ def main() -> int:
     print(f"server RSS: {rss[0][1]:.1f} MiB at the start of the load, {rss[-1][1]:.1f} MiB at "
           f"the end, {slope_per_minute(rss[len(rss) // 2 :]):+.2f} MiB/min over its second half; "
           f"every 10 s: {' '.join(f'{m:.1f}' for _, m in rss[::10])}")  # fmt: skip
+    anon_slope = slope_per_minute(anon[len(anon) // 2 :])
+    print(f"of which anonymous (heap, not file pages): {anon[0][1]:.1f} -> {anon[-1][1]:.1f} MiB, "
+          f"{anon_slope:+.2f} MiB/min over the second half")  # fmt: skip
     print(f"{'request':38} {'n':>6} {'p50 ms':>8} {'p99 ms':>8}  statuses")
     for row in results:
         if "p50_ms" in row:

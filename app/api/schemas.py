@@ -121,6 +121,9 @@ class RunRequest(BaseModel):
     """Run the detection + recovery pipeline; off gives the baseline that only cleans."""
     replan: bool = True
     """Replan the coverage route over what is still dirty after each recovery."""
+    detection: Literal["oracle", "detectors"] = "oracle"
+    """"oracle": the dissertation's fake detection, told where the anomalies are; "detectors":
+    only the sensor detectors, reading the robot's senses."""
     planner: str | None = Field(None, max_length=NAME_CHARS)
     speed: SpeedValue | None = None
     """Multiple of real time, or "max"; the server's default when omitted."""

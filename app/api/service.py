@@ -282,6 +282,7 @@ class RunService:
                 "seed": request.seed,
                 "pipeline": request.pipeline,
                 "replan": request.replan,
+                "detection": request.detection,
                 "planner": request.planner,
                 # A person is at the dashboard to acknowledge requests.
                 "auto_ack_s": None,

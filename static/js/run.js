@@ -1,4 +1,4 @@
-// The run card's controls: map, speed, pipeline and replan toggles, start / pause / resume /
+// The run card's controls: map, speed, pipeline, replan and detection toggles, start / pause / resume /
 // stop, each enabled only when the server would accept it.
 import { api } from "./api.js";
 import { $, el } from "./dom.js";
@@ -15,6 +15,7 @@ function runRequest() {
     seed: 0,
     pipeline: $("pipeline").checked,
     replan: $("replan").checked,
+    detection: $("sensed").checked ? "detectors" : "oracle",
     speed: speedValue($("speed-select").value),
   };
 }

@@ -190,6 +190,17 @@ def test_run_request_errors_name_the_field(client):
     assert_error(client.post("/api/runs", json={"speed": 0.5}), 422, "speed")
     assert_error(client.post("/api/runs", json={"seed": "x"}), 422, "seed")
     assert_error(client.post("/api/runs", json={"colour": "red"}), 422, "colour")
+    assert_error(client.post("/api/runs", json={"detection": "psychic"}), 422, "detection")
+
+
+def test_a_run_is_started_with_the_detection_mode_asked_for(client):
+    sensed = client.post("/api/runs", json={"map": "two_rooms", "detection": "detectors"})
+    assert sensed.status_code == 201, sensed.text
+    plain = client.post("/api/runs", json={"map": "two_rooms"})
+    assert plain.status_code == 201, plain.text
+    for run, mode in ((sensed, "detectors"), (plain, "oracle")):
+        detail = client.get(f"/api/runs/{run.json()['id']}").json()
+        assert detail["scenario"]["detection"] == mode
 
 
 def test_run_at_max_speed_docks_and_records_coverage(client):
