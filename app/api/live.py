@@ -71,6 +71,7 @@ def snapshot_of(record: RunRecord) -> s.RunSnapshot:
         ],
         pending_interventions=[convert.intervention(i) for i in snap.pending_interventions],
         recoveries=[convert.recovery(r) for r in snap.recoveries],
+        recoveries_total=snap.recoveries_total,
         cleaned=sorted(snap.cleaned),
         route_ahead=list(snap.route_ahead),
     )
@@ -97,8 +98,8 @@ def summary_of(record: RunRecord) -> s.RunSummary:
         ended_at=ended,
         sim_time=snap.sim_time,
         coverage=snap.coverage,
-        recoveries=len(snap.recoveries),
-        interventions=len(snap.interventions),
+        recoveries=snap.recoveries_total,
+        interventions=snap.interventions_total,
     )
 
 

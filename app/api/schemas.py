@@ -222,6 +222,9 @@ class RunSnapshot(BaseModel):
     anomalies: list[AnomalyInfo]
     pending_interventions: list[InterventionInfo]
     recoveries: list[RecoveryInfo]
+    """The latest 50 recoveries, oldest first (`recoveries_total` counts them all; the run's
+    result and its events have every one)."""
+    recoveries_total: int = 0
     cleaned: list[CellModel]
     """Every cell cleaned so far (the dashboard shades them)."""
     route_ahead: list[CellModel]

@@ -578,28 +578,32 @@ class RunService:
     def acknowledge(self, intervention_id: str) -> s.InterventionInfo:
         record = self._require()
         snap = record.run.snapshot
+        missing = NotFound(
+            f"intervention_id: no intervention {quote(intervention_id)} in run {record.id}",
+            field="intervention_id",
+        )
         match = next((i for i in snap.interventions if str(i.id) == intervention_id), None)
-        if match is None:
-            raise NotFound(
-                f"intervention_id: no intervention {quote(intervention_id)} in run {record.id}",
-                field="intervention_id",
-            )
-        if match.acknowledged:
+        if match is None and not (intervention_id.isdigit() and snap.interventions_total):
+            raise missing
+        if match is not None and match.acknowledged:
             raise WrongState(f"intervention {intervention_id} is already acknowledged")
         if record.run.finished:
+            if match is None:
+                raise missing
             raise WrongState(f"run {record.id} has ended; nothing to acknowledge")
-        # The check above reads a snapshot; the owner thread is where acknowledgements are
-        # serialised, so of requests racing for one intervention exactly one wins there.
+        # The checks above read a snapshot, which lists the open requests and only the latest
+        # acknowledged ones; the owner thread is where acknowledgements are serialised (of
+        # requests racing for one intervention exactly one wins there) and knows them all.
+        wanted = match.id if match is not None else int(intervention_id)
         try:
-            self._command(record, "ack", match.id)
+            self._command(record, "ack", wanted)
         except InterventionAlreadyAcknowledged:
             raise WrongState(f"intervention {intervention_id} is already acknowledged") from None
         except InterventionNotFound:
-            raise NotFound(
-                f"intervention_id: no intervention {quote(intervention_id)} in run {record.id}",
-                field="intervention_id",
-            ) from None
-        acked = next(i for i in record.run.snapshot.interventions if i.id == match.id)
+            raise missing from None
+        acked = next((i for i in record.run.snapshot.interventions if i.id == wanted), None)
+        if acked is None:  # pragma: no cover - the answer comes after the snapshot showing it
+            raise missing
         return convert.intervention(acked)
 
     def tree(self) -> s.TreeInfo:
@@ -623,8 +627,8 @@ class RunService:
         return {
             "sim_time": snap.sim_time,
             "coverage": snap.coverage,
-            "recoveries": len(snap.recoveries),
-            "interventions": len(snap.interventions),
+            "recoveries": snap.recoveries_total,
+            "interventions": snap.interventions_total,
             "speed": record.speed,
         }
 

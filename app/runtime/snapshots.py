@@ -24,6 +24,11 @@ from app.runtime.state import (
 if TYPE_CHECKING:
     from app.runtime.run import Run
 
+RECENT_RECORDS = 50
+"""A snapshot carries the open requests for help, and this many of the latest acknowledged ones
+and of the latest recoveries: every snapshot goes to every viewer, and a run a script keeps
+injecting into would otherwise send a longer one each time (the result and the events keep
+them all)."""
 ROUTE_AHEAD_CELLS = 40
 """How many cells of the route ahead a snapshot carries (the whole route is not needed to draw
 the next stretch)."""
@@ -87,6 +92,8 @@ class SnapshotBuilder:
             anomalies=self._anomalies(),
             interventions=self._interventions(),
             recoveries=self._recoveries(),
+            interventions_total=len(run.interventions),
+            recoveries_total=len(run.recoveries),
             real_time_factor=run.real_time_factor,
             blocked=tuple(run.blocked_cells()),
             cleanable_coverage=run.cleanable_coverage,
@@ -139,9 +146,15 @@ class SnapshotBuilder:
         if self._records_of[0] is run.interventions and self._records_of[1] is run.recoveries:
             return
         self._records_of = (run.interventions, run.recoveries)
+        done = [i for i, item in enumerate(run.interventions) if item.get("acked_at") is not None]
+        keep = set(done[-RECENT_RECORDS:])
         self._records = (
-            tuple(self._intervention(i) for i in run.interventions),
-            tuple(_recovery(r) for r in run.recoveries),
+            tuple(
+                self._intervention(item)
+                for i, item in enumerate(run.interventions)
+                if i in keep or item.get("acked_at") is None
+            ),
+            tuple(_recovery(r) for r in run.recoveries[-RECENT_RECORDS:]),
         )
 
     def _intervention(self, item: dict[str, Any]) -> InterventionState:

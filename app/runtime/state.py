@@ -127,7 +127,12 @@ class RunSnapshot:
     """The robot's cell, then the targets of the coming instructions."""
     anomalies: tuple[AnomalyState, ...] = ()
     interventions: tuple[InterventionState, ...] = ()
+    """Every request still open and the latest `snapshots.RECENT_RECORDS` acknowledged ones, as
+    raised."""
     recoveries: tuple[RecoveryState, ...] = ()
+    """The latest `snapshots.RECENT_RECORDS` recoveries, oldest first (the result has all)."""
+    interventions_total: int = 0
+    recoveries_total: int = 0
     real_time_factor: float = 0.0
     """Sim seconds per wall second over the last half second of stepping."""
     blocked: tuple[Cell, ...] = ()

@@ -32,7 +32,7 @@ export function renderStatus(snap) {
   $("cleanable").textContent = blocked
     ? `${(100 * snap.cleanable_coverage).toFixed(1)}% (${blocked} blocked)`
     : "–";
-  $("recoveries").textContent = snap ? String(snap.recoveries.length) : "0";
+  $("recoveries").textContent = snap ? String(snap.recoveries_total ?? snap.recoveries.length) : "0";
 }
 
 export function renderConnection(ok) {
