@@ -20,12 +20,14 @@ from app.anomalies.box import BOX
 from app.anomalies.cable import CABLE
 from app.anomalies.doorway import DOORWAY
 from app.anomalies.flip import FLIP
+from app.anomalies.slippery_patch import SLIPPERY_PATCH
 
 ANOMALY_KINDS: dict[str, AnomalyKind] = {
     DOORWAY.name: DOORWAY,
     CABLE.name: CABLE,
     FLIP.name: FLIP,
     BOX.name: BOX,
+    SLIPPERY_PATCH.name: SLIPPERY_PATCH,
 }
 
 

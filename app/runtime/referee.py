@@ -32,6 +32,8 @@ class FailureReason(StrEnum):
     """No progress within a cell of a cable."""
     STUCK_ON_OBJECT = "stuck_on_object"
     """No progress within a cell of an object the map does not show (a box)."""
+    STUCK_SLIPPING = "stuck_slipping"
+    """No progress within a cell of a slippery patch (the wheels spin, the robot stays)."""
     STUCK = "stuck"
     """No progress anywhere else."""
     CELLS_MISSED = "cells_missed"

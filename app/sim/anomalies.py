@@ -16,8 +16,9 @@ from app.anomalies.box import Box
 from app.anomalies.cable import Cable
 from app.anomalies.doorway import DoorThreshold, StripPlacement
 from app.anomalies.flip import Flip
+from app.anomalies.slippery_patch import SlipperyPatch
 
-AnomalySpec = DoorThreshold | Cable | Flip | Box
+AnomalySpec = DoorThreshold | Cable | Flip | Box | SlipperyPatch
 
 
 @dataclass(frozen=True)

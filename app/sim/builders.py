@@ -22,6 +22,7 @@ from app.anomalies.box import Box, box_corners, validate_box
 from app.anomalies.cable import Cable, cable_polyline, validate_cable
 from app.anomalies.doorway import DoorThreshold, threshold_strip, validate_threshold
 from app.anomalies.flip import Flip, validate_flip
+from app.anomalies.slippery_patch import SlipperyPatch, patch_corners, validate_patch
 from app.maps import GridMap
 from app.pipeline.robot_io import Pose2D
 from app.sim import anomalies as anomaly_geometry
@@ -167,11 +168,41 @@ def add_flip(site: BuildSite, anomaly_id: int, spec: Flip) -> AnomalyRecord:
     return AnomalyRecord(active=active, flip_end_step=end_step, flip_torque=torque)
 
 
+PATCH_PRIORITY = 3
+"""Above the wheels' and caster's priority 2: MuJoCo takes the patch's contact parameters."""
+
+
+def add_slippery_patch(site: BuildSite, anomaly_id: int, spec: SlipperyPatch) -> AnomalyRecord:
+    validate_patch(site.grid, spec)
+    corners = patch_corners(site.grid, spec.cell)
+    _check_clearance(site, corners[[0, 1, 2, 3, 0]], 0.0, "slippery patch")
+    x, y = site.grid.cell_to_world(spec.cell)
+    half = site.grid.cell_size / 2
+    body_name = names.PATCH_BODY.format(id=anomaly_id)
+    body = site.mjspec.worldbody.add_body(name=body_name, pos=[x, y, 0.0])
+    body.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[half, half, spec.thickness_m / 2],
+        pos=[0.0, 0.0, spec.thickness_m / 2],
+        condim=1,
+        priority=PATCH_PRIORITY,
+        contype=names.COLLIDE_SOLID,
+        conaffinity=names.COLLIDE_SOLID,
+        group=names.GROUP_ANOMALY,
+        rgba=[0.55, 0.8, 0.95, 0.6],
+    )
+    site.recompile()
+    vertices = np.column_stack([corners, np.full(4, spec.thickness_m)])
+    active = ActiveAnomaly(id=anomaly_id, spec=spec, added_at=site.now, vertices=vertices)
+    return AnomalyRecord(active=active, body_names=(body_name,))
+
+
 BUILDERS: dict[type, Callable[[BuildSite, int, Any], AnomalyRecord]] = {
     DoorThreshold: add_threshold,
     Cable: add_cable,
     Flip: add_flip,
     Box: add_box,
+    SlipperyPatch: add_slippery_patch,
 }
 """The builder of each simulator spec type."""
 
@@ -280,3 +311,33 @@ def beside_thresholds(
         shift = math.copysign(clear, across if across else 1.0) - across
         x, y = x - shift * uy, y + shift * ux
     return Pose2D(x, y, pose.yaw)
+
+
+def off_patches(
+    records: Iterable[AnomalyRecord], pose: Pose2D, wheel_reach_m: float, grid: GridMap
+) -> Pose2D:
+    """`pose`, or, when a wheel (within `wheel_reach_m` of the centre) stands on a slippery
+    patch, the centre of the nearest floor cell beside the patches, same heading: a person
+    does not set a robot down where its wheels cannot grip. A cell centre is clear of the
+    walls (a cell is one body wide)."""
+    patches = [
+        r.active.spec.cell
+        for r in records
+        if isinstance(r.active.spec, SlipperyPatch) and r.active.vertices is not None
+    ]
+    corners = [patch_corners(grid, cell) for cell in patches]
+    if not any(_near_square(c, pose.x, pose.y, wheel_reach_m) for c in corners):
+        return pose
+    taken = set(patches)
+    beside = {(r + dr, c + dc) for r, c in patches for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1))}
+    free = [cell for cell in beside - taken if grid.in_bounds(cell) and grid.is_reachable(cell)]
+    if not free:
+        return pose
+    best = min(free, key=lambda cell: math.dist(grid.cell_to_world(cell), (pose.x, pose.y)))
+    x, y = grid.cell_to_world(best)
+    return Pose2D(x, y, pose.yaw)
+
+
+def _near_square(corners: np.ndarray, x: float, y: float, reach: float) -> bool:
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    return bool(lo[0] - reach < x < hi[0] + reach and lo[1] - reach < y < hi[1] + reach)

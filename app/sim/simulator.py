@@ -511,10 +511,12 @@ class Simulator:
         """What a person does when asked to help: lift the robot, set it down upright where it
         is (same x, y and heading), at rest. Lifting it also pulls any cable out of the brush
         and ends a flip. Nobody sets a robot down on a door threshold: one stranded on it (or
-        lifted off it) goes down just beside it, on the side its centre was on."""
+        lifted off it) goes down just beside it, on the side its centre was on; nor with a
+        wheel on a slippery patch: it goes down back along its heading, clear of the patch."""
         pose = builders.beside_thresholds(
             self._records.values(), self.true_pose(), self.params.radius
         )
+        pose = builders.off_patches(self._records.values(), pose, self._wheel_reach(), self.grid)
         ids, d = self._ids, self.data
         for anomaly_id in [k for k, r in self._records.items() if isinstance(r.active.spec, Flip)]:
             del self._records[anomaly_id]
@@ -529,6 +531,10 @@ class Simulator:
         mujoco.mj_forward(self.model, d)
 
     # -- internals -------------------------------------------------------------------------------
+    def _wheel_reach(self) -> float:
+        """How far from the centre the drive wheels' outer edges are."""
+        return self.params.half_track + self.params.wheel_width / 2
+
     def _advance(self, n: int) -> None:
         """`n` physics steps, sampling the floor scan and the pose error at each point of the
         sample grid they pass. The brush and flip checks stay on the caller's chunks, so the

@@ -30,6 +30,7 @@ from app.pipeline.detection.ridges import (
     RidgeTrack,
     RidgeVerdict,
 )
+from app.pipeline.detection.slippage import WheelSlippageDetector
 from app.pipeline.detection.stranding import UPRIGHT_TILT_RAD, HighCentredDetector
 from app.pipeline.detection.threshold import ThresholdDetector
 from app.pipeline.detection.wheels import WheelsOffGroundDetector
@@ -483,6 +484,7 @@ def test_the_registry_in_each_mode_has_exactly_the_detectors_named():
         Cause.HIGH_CENTRED: HighCentredDetector,
         Cause.DOORWAY_BOUNDARY: OracleDetector,
         Cause.CABLE: OracleDetector,
+        Cause.WHEEL_SLIPPAGE: OracleDetector,
         Cause.NO_PROGRESS: ProgressChecker,
     }
     # No argument is oracle mode. A lift counts only while tilted there too: an upright robot
@@ -503,6 +505,7 @@ def test_the_registry_in_each_mode_has_exactly_the_detectors_named():
         "brush_load": BrushLoadDetector,
         "high_centred": HighCentredDetector,
         "progress": ProgressChecker,
+        "wheel_slippage": WheelSlippageDetector,
     }
     assert all(sensors.oracle(cause) is None for cause in Cause)
     threshold, cable = sensors.detectors["threshold"], sensors.detectors["cable"]

@@ -27,6 +27,7 @@ from app.pipeline.detection.cable import BrushLoadDetector, CableDetector
 from app.pipeline.detection.oracle import InjectedAnomaly, OracleDetector
 from app.pipeline.detection.progress import ProgressChecker
 from app.pipeline.detection.ridges import RidgeSensor
+from app.pipeline.detection.slippage import WheelSlippageDetector
 from app.pipeline.detection.stranding import HighCentredDetector
 from app.pipeline.detection.threshold import ThresholdDetector
 from app.pipeline.detection.wheels import WheelsOffGroundDetector
@@ -137,6 +138,7 @@ DETECTOR_REGISTRY: dict[str, dict[str, DetectorFactory]] = {
         Cause.HIGH_CENTRED: lambda ctx: HighCentredDetector(),
         Cause.DOORWAY_BOUNDARY: lambda ctx: OracleDetector(Cause.DOORWAY_BOUNDARY, ctx.anomalies),
         Cause.CABLE: lambda ctx: OracleDetector(Cause.CABLE, ctx.anomalies),
+        Cause.WHEEL_SLIPPAGE: lambda ctx: OracleDetector(Cause.WHEEL_SLIPPAGE, ctx.anomalies),
         # No oracle knows an error nobody listed: the progress checker watches in both modes.
         Cause.NO_PROGRESS: lambda ctx: ProgressChecker(ctx.grid),
     },
@@ -147,6 +149,7 @@ DETECTOR_REGISTRY: dict[str, dict[str, DetectorFactory]] = {
         "brush_load": lambda ctx: BrushLoadDetector(ctx.map()),
         "high_centred": lambda ctx: HighCentredDetector(),
         "progress": lambda ctx: ProgressChecker(ctx.map()),
+        "wheel_slippage": lambda ctx: WheelSlippageDetector(),
     },
 }
 """The registry: detection mode -> detector name -> how to build it. Causes without a detector

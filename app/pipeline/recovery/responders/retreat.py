@@ -9,7 +9,9 @@ next coverage plan goes around them, and the run reports them as not cleanable.
 
 Stuck a second time in the same place (the detection memory matched this detection to one
 answered before), another retreat would only repeat the first: a person is asked instead,
-"Robot stuck, please help", naming the cell.
+"Robot stuck, please help", naming the cell. So is a detection whose evidence says no wheel
+grips (`no_grip`, the wheel-slippage detector's): the floor under the robot is what holds it,
+so its own cell is blocked too, and no back-off or turn can move it.
 """
 
 from __future__ import annotations
@@ -61,13 +63,20 @@ class RetreatResponder:
 
     def plan(self, ctx: ResponseContext) -> ResponsePlan:
         grid, pose, p = ctx.grid, ctx.pose, self.params
-        blocks = tuple(
-            c for c in ctx.detection.cells if c not in (ctx.robot_cell, tuple(grid.dock))
-        )
+        # A detection that says no wheel grips (the floor under the robot is what stops it)
+        # blocks the robot's own cell too, and no motion can help: a person is asked at once.
+        no_grip = bool(ctx.detection.evidence.get("no_grip"))
+        spared = (tuple(grid.dock),) if no_grip else (ctx.robot_cell, tuple(grid.dock))
+        blocks = tuple(c for c in ctx.detection.cells if c not in spared)
         place = list(blocks[0]) if blocks else list(ctx.detection_cell)
         details: dict[str, object] = {"stuck_cell": list(ctx.detection_cell), "seen": ctx.seen}
-        if ctx.seen >= p.stuck_after:
+        if no_grip or ctx.seen >= p.stuck_after:
             message = f"Robot stuck at cell {place}, please help, then acknowledge"
+            if no_grip:
+                message = (
+                    f"Robot's wheels cannot grip the floor at cell {place}: please set it down "
+                    "off the slippery floor, then acknowledge"
+                )
             details["message"] = message
             return ResponsePlan(
                 tree=AWAIT_TREE, intervention=message, details=details, blocks=blocks, replan=True

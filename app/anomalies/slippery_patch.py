@@ -1,0 +1,166 @@
+"""Slippery patch: a floor cell the wheels cannot grip (spilt oil, a wet polished tile).
+
+The wheel encoders say the wheels turn while the pose estimate says the robot does not follow:
+the wheel-slippage detector compares the two (app/pipeline/detection/slippage.py). app/sim
+builds the patch as a 1 mm static slab over the cell whose contacts take precedence over the
+wheels' and caster's (MuJoCo `priority`) and carry no friction at all: on it the robot keeps
+whatever motion it had, cannot speed up, brake or turn, and where it stops (against a wall)
+it stays, wheels spinning. Why frictionless rather than merely low friction is measured in
+docs/simulation.md: with the simulator's pyramidal friction cones a friction coefficient as
+low as 0.001 still gives the robot nearly all of its normal traction.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from app.anomalies.base import (
+    AnomalyEntry,
+    AnomalyKind,
+    Drawing,
+    KindContext,
+    Placement,
+    PlacementError,
+    PlacementRequest,
+    check_floor_cell,
+    check_request_cell,
+)
+from app.maps import Cell, GridMap, find_doorways
+
+PATCH_THICKNESS_M = 0.001
+"""Thinner films (0.3 and 0.5 mm measured) leave the wheels touching the floor beneath through
+MuJoCo's soft contacts (they keep their grip); 1 mm is the thinnest that isolates them. Its edge
+is a frictionless 1 mm step, which the robot mounts on momentum only (at 0.2 m/s and faster;
+not at 0.1 m/s). Far below the 8 mm where the floor array's ridge rule starts."""
+
+
+@dataclass(frozen=True)
+class SlipperyPatch:
+    """A frictionless film 1 mm thick covering the whole of `cell`."""
+
+    kind: ClassVar[str] = "slippery_patch"
+
+    cell: Cell
+    thickness_m: float = PATCH_THICKNESS_M
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "cell", (int(self.cell[0]), int(self.cell[1])))
+
+
+def validate_patch(grid: GridMap, spec: SlipperyPatch) -> None:
+    check_floor_cell(grid, spec.cell, "slippery patch")
+    if not 0.001 <= spec.thickness_m <= 0.003:
+        raise ValueError(
+            f"slippery patch: thickness_m must be in [0.001, 0.003] m, got {spec.thickness_m}"
+        )
+
+
+def patch_corners(grid: GridMap, cell: Cell) -> np.ndarray:
+    """(4, 2) world corners of the cell the patch covers, counter-clockwise."""
+    x, y = grid.cell_to_world(cell)
+    h = grid.cell_size / 2
+    return np.array([[x + h, y + h], [x - h, y + h], [x - h, y - h], [x + h, y - h]])
+
+
+class SlipperyPatchKind(AnomalyKind):
+    """A frictionless film over one floor cell."""
+
+    name: ClassVar[str] = "slippery_patch"
+    label: ClassVar[str] = "Slippery patch"
+    description: ClassVar[str] = "A floor cell the wheels cannot grip (oil, a wet tile)"
+    placement: ClassVar = "cell"
+    cells_from: ClassVar = "reachable"
+    max_cells: ClassVar[int] = 1
+    auto_place: ClassVar[bool] = True
+    cause: ClassVar[str] = "wheel_slippage"
+    failure_label: ClassVar[str] = "stuck_slipping"
+    colour: ClassVar[str] = "#0891b2"
+    cells_key: ClassVar[str | None] = "cell"
+
+    def sim_spec(self, entry: AnomalyEntry, *, validate_on: GridMap | None = None) -> SlipperyPatch:
+        if len(entry.cells) != 1:
+            raise ValueError(f"slippery patch: needs exactly one cell, got {len(entry.cells)}")
+        spec = SlipperyPatch(entry.cells[0])
+        if validate_on is not None:
+            validate_patch(validate_on, spec)
+        return spec
+
+    def oracle_cells(
+        self, ctx: KindContext, entry: AnomalyEntry, vertices: Any | None
+    ) -> tuple[Cell, ...] | None:
+        return entry.cells
+
+    def place(self, ctx: KindContext, request: PlacementRequest) -> Placement:
+        assert request.cell is not None
+        cell = check_request_cell(ctx.grid, request.cell, "cell")
+        entry = AnomalyEntry.make(self.name, [cell])
+        return Placement(entry, (cell,), f"slippery patch on {list(cell)}")
+
+    def place_on_route(
+        self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
+    ) -> Placement:
+        for placement in self.route_candidates(ctx, route, at_s=at_s):
+            return placement
+        raise PlacementError(  # pragma: no cover - route_candidates raises first
+            "type: no cell ahead for a slippery patch", field="type"
+        )
+
+    def route_candidates(
+        self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
+    ) -> Iterator[Placement]:
+        found = False
+        for cell, index in patches_ahead(ctx, route):
+            found = True
+            yield Placement(
+                AnomalyEntry.make(self.name, [cell], at_s=at_s),
+                (cell,),
+                f"slippery patch {index} cells ahead on {list(cell)}, where the route turns "
+                "at a wall",
+            )
+        if not found:
+            raise PlacementError(
+                "type: no cell ahead where the route turns at a wall; give 'cell'", field="type"
+            )
+
+    def drawing(self, active: Any) -> Drawing:
+        vertices = getattr(active, "vertices", None)
+        if vertices is None or len(vertices) < 2:
+            return Drawing()
+        points = [(float(x), float(y)) for x, y, *_ in vertices]
+        return Drawing(segments=tuple(zip(points, points[1:] + points[:1], strict=True)))
+
+
+def patches_ahead(
+    ctx: KindContext, route: Sequence[Cell], *, first: int = 3, last: int = 30
+) -> Iterator[tuple[Cell, int]]:
+    """Route cells between `first` and `last` ahead where the route turns and the cell beyond,
+    straight on, is a wall, with floor on both sides, nearest first: where the robot meets a
+    wall square on and turns, so a floor it cannot grip lets it slide on into the wall with
+    both wheels on the patch (on a straight run it only glides across; in a corner it comes
+    along a wall with one wheel off the patch). Never the dock, the robot's cell or a
+    doorway."""
+    grid = ctx.grid
+    doors = ctx.doorways or tuple(find_doorways(grid))
+    door_cells = {cell for door in doors for cell in door.cells}
+    excluded = {tuple(grid.dock), tuple(route[0])} if route else {tuple(grid.dock)}
+    for i in range(max(first, 1), min(last, len(route) - 2) + 1):
+        prev, cell, nxt = (tuple(route[k]) for k in (i - 1, i, i + 1))
+        step = (cell[0] - prev[0], cell[1] - prev[1])
+        if (nxt[0] - cell[0], nxt[1] - cell[1]) == step:
+            continue  # straight on
+        beyond = (cell[0] + step[0], cell[1] + step[1])
+        if grid.in_bounds(beyond) and grid.free[beyond]:
+            continue
+        sides = [(cell[0] + step[1], cell[1] + step[0]), (cell[0] - step[1], cell[1] - step[0])]
+        if not all(grid.in_bounds(s) and grid.free[s] for s in sides):
+            continue  # a corner: the robot comes along a wall, one wheel off the patch
+        if cell in excluded or cell in door_cells or not grid.is_reachable(cell):
+            continue
+        yield (int(cell[0]), int(cell[1])), i
+
+
+SLIPPERY_PATCH = SlipperyPatchKind()
