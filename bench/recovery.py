@@ -13,9 +13,11 @@ person asked). Responses that are not a detection's first (a pre-empted recovery
 a repeat sweep) are left out of it.
 
     python bench/recovery.py [--json] [--maps NAME ...] [--cases NAME ...] [--jobs N]
-                             [--detection oracle|detectors|both]
+                             [--detection oracle|detectors|both] [--pipeline-off]
 
-`--detection` picks how anomalies are detected: `oracle` (the default: told the ground truth
+`--pipeline-off` adds one run per map and case with the pipeline off (replan column `off`),
+to show what the anomaly does when nothing answers it. `--detection` picks how anomalies are
+detected: `oracle` (the default: told the ground truth
 when the route is about to meet them, the dissertation's fake detection), `detectors` (sensed:
 the floor-ranging array, brush load and wheel drop), or `both`. Each mode has its own `none`
 baseline. --json makes the last stdout line {"results": [{"map", "case", "detection",
@@ -43,6 +45,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from app.anomalies import AnomalyEntry, KindContext  # noqa: E402
 from app.anomalies.box import boxes_ahead  # noqa: E402
+from app.anomalies.slippery_patch import SLIPPERY_PATCH  # noqa: E402
 from app.eval.placement import open_floor_cable  # noqa: E402
 from app.maps import Cell, GridMap, bundled_map_names, find_doorways, load_map  # noqa: E402
 from app.pipeline.behaviour.executor import CONTROL_HZ  # noqa: E402
@@ -62,13 +65,15 @@ CASES = (
     "box",
     "cable_on_threshold",
     "flip_during_cable",
+    "slippery_patch",
 )
 """`none` is the baseline (no anomaly, pipeline on, run once per map): the other cases' overhead
 is their sim time minus its. `box`: a box the map does not show, on the route 8 or more cells
 from the dock (success counts the cells it blocks as reported, `blocked` column);
 `cable_on_threshold`: a threshold across the first doorway the route crosses and a 3-cell cable
 lying along its lane from the door cell on; `flip_during_cable`: the `cable` case, the robot
-knocked over 2 s into the cable's recovery."""
+knocked over 2 s into the cable's recovery; `slippery_patch`: a frictionless cell where the
+initial route first meets a wall square on and turns (the kind's own placement)."""
 
 FLIP_INTO_CABLE_S = 2.0
 
@@ -80,6 +85,8 @@ def anomalies_for(name: str, case: str) -> list[dict]:
     cable = [{"type": "cable", "cells": open_floor_cable(grid)}]
     if case == "box":
         return [{"type": "box", "cell": list(box_on_route(grid))}]
+    if case == "slippery_patch":
+        return [{"type": "slippery_patch", "cell": list(patch_on_route(grid))}]
     if case == "cable_on_threshold":
         door, cells = cable_through_first_door(grid)
         return [{"type": "doorway", "cell": list(door)}, {"type": "cable", "cells": cells}]
@@ -101,6 +108,13 @@ def box_on_route(grid: GridMap, *, first: int = 8) -> Cell:
     ctx = KindContext(grid, tuple(find_doorways(grid)))
     cell, _ = next(boxes_ahead(ctx, route, first=first, last=len(route) - 2))
     return cell
+
+
+def patch_on_route(grid: GridMap) -> Cell:
+    """Where SLIPPERY_PATCH.place_on_route puts a patch on the initial coverage route."""
+    route = plan_coverage(grid, grid.dock).cells
+    ctx = KindContext(grid, tuple(find_doorways(grid)))
+    return SLIPPERY_PATCH.place_on_route(ctx, route).cells[0]
 
 
 def cable_through_first_door(grid: GridMap) -> tuple[Cell, list[list[int]]]:
@@ -135,12 +149,13 @@ def knock_over_during_cable(run: Run) -> bool:
     return True
 
 
-def bench_one(job: tuple[str, str, str, bool]) -> dict:
-    name, case, detection, replan = job
+def bench_one(job: tuple[str, str, str, bool] | tuple[str, str, str, bool, bool]) -> dict:
+    name, case, detection, replan, *rest = job
+    pipeline = rest[0] if rest else True
     scenario = Scenario.from_dict(
         {
             "map": name,
-            "pipeline": True,
+            "pipeline": pipeline,
             "replan": replan,
             "detection": detection,
             "anomalies": anomalies_for(name, case),
@@ -168,6 +183,7 @@ def bench_one(job: tuple[str, str, str, bool]) -> dict:
         "case": case,
         "detection": detection,
         "replan": replan,
+        "pipeline": pipeline,
         "success": result["success"],
         "state": result["state"],
         "failure_reason": result["failure_reason"],
@@ -236,15 +252,23 @@ def main() -> int:
     parser.add_argument("--cases", nargs="*", default=list(CASES), choices=CASES)
     parser.add_argument("--jobs", type=int, default=2, help="parallel runs (processes)")
     parser.add_argument("--detection", choices=("oracle", "detectors", "both"), default="oracle")
+    parser.add_argument(
+        "--pipeline-off",
+        action="store_true",
+        help="also run each case once with the pipeline off (what the anomaly does unanswered)",
+    )
     args = parser.parse_args()
     modes = ("oracle", "detectors") if args.detection == "both" else (args.detection,)
-    jobs = [
+    jobs: list[tuple] = [
         (name, case, mode, replan)
         for name in (args.maps or bundled_map_names())
         for mode in modes
         for case in args.cases
         for replan in ((True,) if case == "none" else (True, False))
     ]
+    if args.pipeline_off:
+        names = args.maps or bundled_map_names()
+        jobs += [(name, case, modes[0], False, False) for name in names for case in args.cases]
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         rows = []
         # One line per finished run on stderr: a whole table takes tens of minutes.
@@ -252,7 +276,8 @@ def main() -> int:
             rows.append(row)
             print(
                 f"[{done}/{len(jobs)}] {row['map']} {row['case']} {row['detection']} "
-                f"replan={row['replan']}: {'ok' if row['success'] else row['failure_reason']} "
+                f"replan={row['replan']} pipeline={row['pipeline']}: "
+                f"{'ok' if row['success'] else row['failure_reason']} "
                 f"{row['sim_time_s']:.1f} s sim",
                 file=sys.stderr,
                 flush=True,
@@ -266,6 +291,7 @@ def main() -> int:
     for row in rows:
         lat = "-" if row["max_latency_ticks"] is None else str(row["max_latency_ticks"])
         replan = "-" if row["case"] == "none" else ("yes" if row["replan"] else "no")
+        replan = replan if row["pipeline"] else "off"
         print(
             f"{row['map']:14s} {row['case']:18s} {row['detection']:9s} {replan:6s} "
             f"{'y' if row['success'] else 'n':>3s} {row['coverage']:6.3f} {row['state']:>7s} "
@@ -274,7 +300,7 @@ def main() -> int:
             f"{lat:>3s} {_fmt(row['overhead_s'], 6)} {_fmt(row['overhead_per_recovery_s'], 5)} "
             f"{row['blocked_cells']:3d}  {row['failure_reason']}"
         )
-    by_key = {(r["map"], r["case"], r["detection"], r["replan"]): r for r in rows}
+    by_key = {(r["map"], r["case"], r["detection"], r["replan"]): r for r in rows if r["pipeline"]}
     for (name, case, mode, replan), row in by_key.items():
         other = by_key.get((name, case, mode, False))
         if replan and other is not None and case in ("doorways", "cable"):
@@ -311,11 +337,15 @@ def add_overheads(rows: list[dict]) -> None:
     """Give each successful row `overhead_s` (its sim time minus the `none` run of its map and
     detection mode) and `overhead_per_recovery_s` (that over its recoveries); None where there
     is no baseline, the run failed, or it made no recovery."""
-    baseline = {(r["map"], r["detection"]): r for r in rows if r["case"] == "none" and r["success"]}
+    baseline = {
+        (r["map"], r["detection"]): r
+        for r in rows
+        if r["case"] == "none" and r["success"] and r["pipeline"]
+    }
     for row in rows:
         base = baseline.get((row["map"], row["detection"]))
         over = None
-        if base is not None and row["success"] and row["case"] != "none":
+        if base is not None and row["success"] and row["case"] != "none" and row["pipeline"]:
             over = round(row["sim_time_s"] - base["sim_time_s"], 2)
         row["overhead_s"] = over
         row["overhead_per_recovery_s"] = (
