@@ -45,7 +45,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from app.anomalies import AnomalyEntry, KindContext  # noqa: E402
 from app.anomalies.box import boxes_ahead  # noqa: E402
-from app.anomalies.slippery_patch import SLIPPERY_PATCH  # noqa: E402
+from app.anomalies.slippery_patch import patches_ahead  # noqa: E402
 from app.eval.placement import open_floor_cable  # noqa: E402
 from app.maps import Cell, GridMap, bundled_map_names, find_doorways, load_map  # noqa: E402
 from app.pipeline.behaviour.executor import CONTROL_HZ  # noqa: E402
@@ -111,10 +111,13 @@ def box_on_route(grid: GridMap, *, first: int = 8) -> Cell:
 
 
 def patch_on_route(grid: GridMap) -> Cell:
-    """Where SLIPPERY_PATCH.place_on_route puts a patch on the initial coverage route."""
+    """The first cell of the initial coverage route where SLIPPERY_PATCH's rule puts a patch
+    (the route meets a wall square on and turns), however far along (the kind itself looks
+    only 30 cells ahead)."""
     route = plan_coverage(grid, grid.dock).cells
     ctx = KindContext(grid, tuple(find_doorways(grid)))
-    return SLIPPERY_PATCH.place_on_route(ctx, route).cells[0]
+    cell, _ = next(patches_ahead(ctx, route, last=len(route) - 2))
+    return cell
 
 
 def cable_through_first_door(grid: GridMap) -> tuple[Cell, list[list[int]]]:
