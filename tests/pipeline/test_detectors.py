@@ -122,6 +122,7 @@ def test_bank_injections_enter_where_detector_output_does():
         Cause.HIGH_CENTRED,
         Cause.DOORWAY_BOUNDARY,
         Cause.CABLE,
+        Cause.WHEEL_SLIPPAGE,
         Cause.NO_PROGRESS,
     }
     bank.inject("cable", [(2, 2)], anomaly_id="x")
