@@ -35,6 +35,8 @@ class FailureReason(StrEnum):
     FELL_OFF_CLIFF = "fell_off_cliff"
     """Tipped, or no wheel on the floor, within a cell of a hole in the floor: it went over
     the edge."""
+    STUCK_SLIPPING = "stuck_slipping"
+    """No progress within a cell of a slippery patch (the wheels spin, the robot stays)."""
     STUCK = "stuck"
     """No progress anywhere else."""
     CELLS_MISSED = "cells_missed"

@@ -17,8 +17,9 @@ from app.anomalies.cable import Cable
 from app.anomalies.cliff import Cliff
 from app.anomalies.doorway import DoorThreshold, StripPlacement
 from app.anomalies.flip import Flip
+from app.anomalies.slippery_patch import SlipperyPatch
 
-AnomalySpec = DoorThreshold | Cable | Flip | Box | Cliff
+AnomalySpec = DoorThreshold | Cable | Flip | Box | Cliff | SlipperyPatch
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ from app.pipeline.detection.ridges import (
     RidgeTrack,
     RidgeVerdict,
 )
+from app.pipeline.detection.slippage import WheelSlippageDetector
 from app.pipeline.detection.stranding import UPRIGHT_TILT_RAD, HighCentredDetector
 from app.pipeline.detection.threshold import ThresholdDetector
 from app.pipeline.detection.wheels import WheelsOffGroundDetector
@@ -485,6 +486,7 @@ def test_the_registry_in_each_mode_has_exactly_the_detectors_named():
         Cause.DOORWAY_BOUNDARY: OracleDetector,
         Cause.CABLE: OracleDetector,
         Cause.SHEAR_CLIFF: OracleDetector,
+        Cause.WHEEL_SLIPPAGE: OracleDetector,
         Cause.NO_PROGRESS: ProgressChecker,
     }
     # No argument is oracle mode. A lift counts only while tilted there too: an upright robot
@@ -506,6 +508,7 @@ def test_the_registry_in_each_mode_has_exactly_the_detectors_named():
         "high_centred": HighCentredDetector,
         "cliff": CliffDetector,
         "progress": ProgressChecker,
+        "wheel_slippage": WheelSlippageDetector,
     }
     assert all(sensors.oracle(cause) is None for cause in Cause)
     threshold, cable = sensors.detectors["threshold"], sensors.detectors["cable"]

@@ -90,3 +90,19 @@ def test_removing_the_cliff_lays_the_plane_again_and_refusals_leave_the_floor(ro
     sim.remove_anomaly(second)
     assert floor_geoms(sim) == [names.FLOOR_GEOM]
     assert sim.anomalies() == []
+
+
+def test_a_person_sets_a_fallen_robot_down_beside_the_hole(room: GridMap):
+    sim = Simulator(room)
+    hole = (room.dock[0], room.dock[1] + 3)
+    sim.add_anomaly(Cliff(hole))
+    sim.set_body_velocity(0.3, 0.0)
+    sim.step(2000)  # 4 s: over the edge and in
+    assert sim.tilt() > 1.0
+    sim.stop()
+    sim.right_robot()
+    sim.step(250)
+    pose = sim.true_pose()
+    assert room.world_to_cell(pose.x, pose.y) != hole
+    assert sim.tilt() < 0.05 and sim.wheel_contacts() == (True, True)
+    assert abs(sim.position()[2]) < 0.01

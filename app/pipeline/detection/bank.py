@@ -28,6 +28,7 @@ from app.pipeline.detection.cliff import CliffDetector
 from app.pipeline.detection.oracle import InjectedAnomaly, OracleDetector
 from app.pipeline.detection.progress import ProgressChecker
 from app.pipeline.detection.ridges import RidgeSensor
+from app.pipeline.detection.slippage import WheelSlippageDetector
 from app.pipeline.detection.stranding import HighCentredDetector
 from app.pipeline.detection.threshold import ThresholdDetector
 from app.pipeline.detection.wheels import WheelsOffGroundDetector
@@ -139,6 +140,7 @@ DETECTOR_REGISTRY: dict[str, dict[str, DetectorFactory]] = {
         Cause.DOORWAY_BOUNDARY: lambda ctx: OracleDetector(Cause.DOORWAY_BOUNDARY, ctx.anomalies),
         Cause.CABLE: lambda ctx: OracleDetector(Cause.CABLE, ctx.anomalies),
         Cause.SHEAR_CLIFF: lambda ctx: OracleDetector(Cause.SHEAR_CLIFF, ctx.anomalies),
+        Cause.WHEEL_SLIPPAGE: lambda ctx: OracleDetector(Cause.WHEEL_SLIPPAGE, ctx.anomalies),
         # No oracle knows an error nobody listed: the progress checker watches in both modes.
         Cause.NO_PROGRESS: lambda ctx: ProgressChecker(ctx.grid),
     },
@@ -150,6 +152,7 @@ DETECTOR_REGISTRY: dict[str, dict[str, DetectorFactory]] = {
         "high_centred": lambda ctx: HighCentredDetector(),
         "cliff": lambda ctx: CliffDetector(ctx.map()),
         "progress": lambda ctx: ProgressChecker(ctx.map()),
+        "wheel_slippage": lambda ctx: WheelSlippageDetector(),
     },
 }
 """The registry: detection mode -> detector name -> how to build it. Causes without a detector
