@@ -254,6 +254,56 @@ class AnomalyKind:
         }
 
 
+class FloorCellKind(AnomalyKind):
+    """A kind that lies on one floor cell (a box, a hole, a slippery patch): placed by clicking
+    the cell, or by the server on a cell ahead on the route that `cells_ahead` offers, drawn as
+    the outline of its live vertices. Subclasses give the sentences a placement reports."""
+
+    placement: ClassVar[PlacementMode] = "cell"
+    cells_from: ClassVar[CellsFrom | None] = "reachable"
+    max_cells: ClassVar[int] = 1
+    auto_place: ClassVar[bool] = True
+    cells_key: ClassVar[str | None] = "cell"
+    placed_on: ClassVar[str]
+    """Why a cell a person chose, with {cell}: "box on {cell}"."""
+    placed_ahead: ClassVar[str]
+    """Why a cell ahead on the route, with {index} and {cell}."""
+    none_ahead: ClassVar[str]
+    """The refusal when the route offers no cell."""
+
+    def cells_ahead(self, ctx: KindContext, route: Sequence[Cell]) -> Iterator[tuple[Cell, int]]:
+        """(cell, index along `route`) where the kind may go, the best first."""
+        raise NotImplementedError
+
+    def place(self, ctx: KindContext, request: PlacementRequest) -> Placement:
+        assert request.cell is not None
+        cell = check_request_cell(ctx.grid, request.cell, "cell")
+        why = self.placed_on.format(cell=list(cell))
+        return Placement(AnomalyEntry.make(self.name, [cell]), (cell,), why)
+
+    def place_on_route(
+        self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
+    ) -> Placement:
+        return next(iter(self.route_candidates(ctx, route, at_s=at_s)))
+
+    def route_candidates(
+        self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
+    ) -> Iterator[Placement]:
+        found = False
+        for cell, index in self.cells_ahead(ctx, route):
+            found = True
+            yield Placement(
+                AnomalyEntry.make(self.name, [cell], at_s=at_s),
+                (cell,),
+                self.placed_ahead.format(index=index, cell=list(cell)),
+            )
+        if not found:
+            raise PlacementError(self.none_ahead, field="type")
+
+    def drawing(self, active: Any) -> Drawing:
+        return outline_drawing(active)
+
+
 def outline_drawing(active: Any) -> Drawing:
     """An anomaly drawn as the closed outline through its live `vertices` (a box's top, a
     hole's rim); nothing while it has none."""

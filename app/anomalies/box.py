@@ -17,16 +17,10 @@ import numpy as np
 
 from app.anomalies.base import (
     AnomalyEntry,
-    AnomalyKind,
-    Drawing,
+    FloorCellKind,
     KindContext,
-    Placement,
-    PlacementError,
-    PlacementRequest,
     check_floor_cell,
-    check_request_cell,
     optional_number,
-    outline_drawing,
 )
 from app.maps import Cell, GridMap, find_doorways
 
@@ -74,20 +68,20 @@ def box_corners(x: float, y: float, yaw: float, half: float) -> np.ndarray:
     return local @ np.array([[c, s], [-s, c]]) + np.array([x, y])
 
 
-class BoxKind(AnomalyKind):
+class BoxKind(FloorCellKind):
     """A heavy box on one floor cell; the robot can only go around it."""
 
     name: ClassVar[str] = "box"
     label: ClassVar[str] = "Box"
     description: ClassVar[str] = "A heavy box the map does not show, too heavy for the robot"
-    placement: ClassVar = "cell"
-    cells_from: ClassVar = "reachable"
-    max_cells: ClassVar[int] = 1
-    auto_place: ClassVar[bool] = True
     cause: ClassVar[str] = "no_progress"
     failure_label: ClassVar[str] = "stuck_on_object"
     colour: ClassVar[str] = "#92400e"
-    cells_key: ClassVar[str | None] = "cell"
+    placed_on: ClassVar[str] = "box on {cell}"
+    placed_ahead: ClassVar[str] = "box on the route {index} cells ahead, on {cell}"
+    none_ahead: ClassVar[str] = (
+        "type: no cell a few cells ahead on the route to drop a box on; give 'cell'"
+    )
     params: ClassVar[Mapping[str, str]] = {"size_m": "side of the square box, metres"}
 
     def parse_params(self, value: Mapping[str, Any], where: str) -> dict[str, Any]:
@@ -111,39 +105,8 @@ class BoxKind(AnomalyKind):
         cells = {ctx.grid.world_to_cell(float(x), float(y)) for x, y, *_ in vertices}
         return tuple(sorted(cells))
 
-    def place(self, ctx: KindContext, request: PlacementRequest) -> Placement:
-        assert request.cell is not None
-        cell = check_request_cell(ctx.grid, request.cell, "cell")
-        return Placement(AnomalyEntry.make(self.name, [cell]), (cell,), f"box on {list(cell)}")
-
-    def place_on_route(
-        self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
-    ) -> Placement:
-        for placement in self.route_candidates(ctx, route, at_s=at_s):
-            return placement
-        raise PlacementError(  # pragma: no cover - route_candidates raises first
-            "type: no cell ahead to drop a box on", field="type"
-        )
-
-    def route_candidates(
-        self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
-    ) -> Iterator[Placement]:
-        found = False
-        for cell, index in boxes_ahead(ctx, route):
-            found = True
-            yield Placement(
-                AnomalyEntry.make(self.name, [cell], at_s=at_s),
-                (cell,),
-                f"box on the route {index} cells ahead, on {list(cell)}",
-            )
-        if not found:
-            raise PlacementError(
-                "type: no cell a few cells ahead on the route to drop a box on; give 'cell'",
-                field="type",
-            )
-
-    def drawing(self, active: Any) -> Drawing:
-        return outline_drawing(active)
+    def cells_ahead(self, ctx: KindContext, route: Sequence[Cell]) -> Iterator[tuple[Cell, int]]:
+        return boxes_ahead(ctx, route)
 
 
 def boxes_ahead(

@@ -15,16 +15,10 @@ from typing import Any, ClassVar
 
 from app.anomalies.base import (
     AnomalyEntry,
-    AnomalyKind,
-    Drawing,
+    FloorCellKind,
     KindContext,
-    Placement,
-    PlacementError,
-    PlacementRequest,
     check_floor_cell,
-    check_request_cell,
     optional_number,
-    outline_drawing,
 )
 from app.anomalies.box import boxes_ahead
 from app.maps import Cell, GridMap
@@ -64,20 +58,20 @@ def hole_square(grid: GridMap, cell: Cell) -> tuple[float, float, float, float]:
     return (x - half, y - half, x + half, y + half)
 
 
-class CliffKind(AnomalyKind):
+class CliffKind(FloorCellKind):
     """A hole in the floor of one cell; the robot must never drive into it."""
 
     name: ClassVar[str] = "cliff"
     label: ClassVar[str] = "Cliff"
     description: ClassVar[str] = "A drop-off (a stair edge): the floor of one cell is missing"
-    placement: ClassVar = "cell"
-    cells_from: ClassVar = "reachable"
-    max_cells: ClassVar[int] = 1
-    auto_place: ClassVar[bool] = True
     cause: ClassVar[str] = "shear_cliff"
     failure_label: ClassVar[str] = "fell_off_cliff"
     colour: ClassVar[str] = "#111827"
-    cells_key: ClassVar[str | None] = "cell"
+    placed_on: ClassVar[str] = "cliff (hole) at {cell}"
+    placed_ahead: ClassVar[str] = "cliff (hole) on the route {index} cells ahead, at {cell}"
+    none_ahead: ClassVar[str] = (
+        "type: no cell a few cells ahead on the route for a cliff; give 'cell'"
+    )
     params: ClassVar[Mapping[str, str]] = {"depth_m": "how far down the floor below is, metres"}
 
     def parse_params(self, value: Mapping[str, Any], where: str) -> dict[str, Any]:
@@ -98,43 +92,10 @@ class CliffKind(AnomalyKind):
     ) -> tuple[Cell, ...] | None:
         return entry.cells
 
-    def place(self, ctx: KindContext, request: PlacementRequest) -> Placement:
-        assert request.cell is not None
-        cell = check_request_cell(ctx.grid, request.cell, "cell")
-        return Placement(
-            AnomalyEntry.make(self.name, [cell]), (cell,), f"cliff (hole) at {list(cell)}"
-        )
-
-    def place_on_route(
-        self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
-    ) -> Placement:
-        for placement in self.route_candidates(ctx, route, at_s=at_s):
-            return placement
-        raise PlacementError(  # pragma: no cover - route_candidates raises first
-            "type: no cell ahead for a cliff", field="type"
-        )
-
-    def route_candidates(
-        self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
-    ) -> Iterator[Placement]:
+    def cells_ahead(self, ctx: KindContext, route: Sequence[Cell]) -> Iterator[tuple[Cell, int]]:
         # The cells a box may stand on (not the dock, the robot's cell or a doorway: a hole in
         # a doorway would cut a room off) are the cells a hole may open in.
-        found = False
-        for cell, index in boxes_ahead(ctx, route):
-            found = True
-            yield Placement(
-                AnomalyEntry.make(self.name, [cell], at_s=at_s),
-                (cell,),
-                f"cliff (hole) on the route {index} cells ahead, at {list(cell)}",
-            )
-        if not found:
-            raise PlacementError(
-                "type: no cell a few cells ahead on the route for a cliff; give 'cell'",
-                field="type",
-            )
-
-    def drawing(self, active: Any) -> Drawing:
-        return outline_drawing(active)
+        return boxes_ahead(ctx, route)
 
 
 CLIFF = CliffKind()

@@ -20,14 +20,9 @@ import numpy as np
 
 from app.anomalies.base import (
     AnomalyEntry,
-    AnomalyKind,
-    Drawing,
+    FloorCellKind,
     KindContext,
-    Placement,
-    PlacementError,
-    PlacementRequest,
     check_floor_cell,
-    check_request_cell,
 )
 from app.maps import Cell, GridMap, find_doorways
 
@@ -66,20 +61,20 @@ def patch_corners(grid: GridMap, cell: Cell) -> np.ndarray:
     return np.array([[x + h, y + h], [x - h, y + h], [x - h, y - h], [x + h, y - h]])
 
 
-class SlipperyPatchKind(AnomalyKind):
+class SlipperyPatchKind(FloorCellKind):
     """A frictionless film over one floor cell."""
 
     name: ClassVar[str] = "slippery_patch"
     label: ClassVar[str] = "Slippery patch"
     description: ClassVar[str] = "A floor cell the wheels cannot grip (oil, a wet tile)"
-    placement: ClassVar = "cell"
-    cells_from: ClassVar = "reachable"
-    max_cells: ClassVar[int] = 1
-    auto_place: ClassVar[bool] = True
     cause: ClassVar[str] = "wheel_slippage"
     failure_label: ClassVar[str] = "stuck_slipping"
     colour: ClassVar[str] = "#0891b2"
-    cells_key: ClassVar[str | None] = "cell"
+    placed_on: ClassVar[str] = "slippery patch on {cell}"
+    placed_ahead: ClassVar[str] = (
+        "slippery patch {index} cells ahead on {cell}, where the route turns at a wall"
+    )
+    none_ahead: ClassVar[str] = "type: no cell ahead where the route turns at a wall; give 'cell'"
 
     def sim_spec(self, entry: AnomalyEntry, *, validate_on: GridMap | None = None) -> SlipperyPatch:
         if len(entry.cells) != 1:
@@ -94,44 +89,8 @@ class SlipperyPatchKind(AnomalyKind):
     ) -> tuple[Cell, ...] | None:
         return entry.cells
 
-    def place(self, ctx: KindContext, request: PlacementRequest) -> Placement:
-        assert request.cell is not None
-        cell = check_request_cell(ctx.grid, request.cell, "cell")
-        entry = AnomalyEntry.make(self.name, [cell])
-        return Placement(entry, (cell,), f"slippery patch on {list(cell)}")
-
-    def place_on_route(
-        self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
-    ) -> Placement:
-        for placement in self.route_candidates(ctx, route, at_s=at_s):
-            return placement
-        raise PlacementError(  # pragma: no cover - route_candidates raises first
-            "type: no cell ahead for a slippery patch", field="type"
-        )
-
-    def route_candidates(
-        self, ctx: KindContext, route: Sequence[Cell], *, at_s: float | None = None
-    ) -> Iterator[Placement]:
-        found = False
-        for cell, index in patches_ahead(ctx, route):
-            found = True
-            yield Placement(
-                AnomalyEntry.make(self.name, [cell], at_s=at_s),
-                (cell,),
-                f"slippery patch {index} cells ahead on {list(cell)}, where the route turns "
-                "at a wall",
-            )
-        if not found:
-            raise PlacementError(
-                "type: no cell ahead where the route turns at a wall; give 'cell'", field="type"
-            )
-
-    def drawing(self, active: Any) -> Drawing:
-        vertices = getattr(active, "vertices", None)
-        if vertices is None or len(vertices) < 2:
-            return Drawing()
-        points = [(float(x), float(y)) for x, y, *_ in vertices]
-        return Drawing(segments=tuple(zip(points, points[1:] + points[:1], strict=True)))
+    def cells_ahead(self, ctx: KindContext, route: Sequence[Cell]) -> Iterator[tuple[Cell, int]]:
+        return patches_ahead(ctx, route)
 
 
 def patches_ahead(
