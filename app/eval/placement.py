@@ -78,15 +78,14 @@ class MapPlacements:
     """The extra cases' placements, by anomaly kind (None: could not be placed)."""
 
     def _parts(self, anomaly: str) -> list[AnomalyPlacement | None]:
-        if anomaly not in ("none", "flip", "doorway", "cable", "mixture"):
-            return [self.extras.get(anomaly)]
-        return {
+        table = {
             "none": [],
             "flip": [self.flip],
             "doorway": [self.doorway],
             "cable": [self.cable],
             "mixture": [self.flip, self.doorway, self.cable],
-        }[anomaly]
+        }
+        return table[anomaly] if anomaly in table else [self.extras.get(anomaly)]
 
     def for_anomaly(self, anomaly: str) -> list[dict] | None:
         """The scenario anomalies of a matrix column, or None when one is missing."""
@@ -296,10 +295,18 @@ def place_all(
         note = ""
     if cable is None:
         missing.append("cable: no 6 cells of open floor across the route")
+    placed, gaps = place_extras(grid, path, extras, rng)
+    return MapPlacements(doorway, cable, place_flip(rng), note, (*missing, *gaps), placed)
+
+
+def place_extras(
+    grid: GridMap, path: Sequence[Point], extras: Sequence[str], rng: random.Random | None = None
+) -> tuple[dict[str, AnomalyPlacement | None], tuple[str, ...]]:
+    """Each extra case placed on the path's route, and a sentence for each that found none."""
     route = route_cells(grid, path)
     placed = {name: place_extra(grid, route, name, rng) for name in extras}
-    missing += [f"{name}: no place for it on the route" for name, p in placed.items() if p is None]
-    return MapPlacements(doorway, cable, place_flip(rng), note, tuple(missing), placed)
+    gaps = tuple(f"{name}: no place for it on the route" for name, p in placed.items() if not p)
+    return placed, gaps
 
 
 def placements_from_dict(data: dict) -> MapPlacements:

@@ -27,9 +27,8 @@ from app.eval.output import write_json, write_results
 from app.eval.placement import (
     MapPlacements,
     place_all,
-    place_extra,
+    place_extras,
     placements_from_dict,
-    route_cells,
 )
 from app.maps import MAPS_DIR, GridMap, bundled_map_names, load_map
 
@@ -154,9 +153,7 @@ class Evaluation:
             if not extras:
                 return by_hand
             # The hand-chosen three, and the extra cases placed on the path as everywhere.
-            route = route_cells(grid, path)
-            placed = {name: place_extra(grid, route, name, rng) for name in extras}
-            gaps = tuple(f"{n}: no place for it on the route" for n, p in placed.items() if not p)
+            placed, gaps = place_extras(grid, path, extras, rng)
             return replace(by_hand, extras=placed, missing=by_hand.missing + gaps)
         if len(path) < 2:
             return None

@@ -243,22 +243,20 @@ def _extra_cases_table(rows: list[dict[str, Any]]) -> list[str]:
         out.append("| pipeline on: time | " + " | ".join(_time(c) for c in cells) + " |")
         out.append(
             "| pipeline on: coverage % (of cleanable cells), cells reported blocked | "
-            + " | ".join(
-                f"{_coverage(c)} ({_pct(_mean(r['cleanable_coverage'] for r in c))}), "
-                f"{_mean(r['blocked_cells'] for r in c):.0f}"
-                if c
-                else "-"
-                for c in cells
-            )
+            + " | ".join(_cleanable(c) for c in cells)
             + " |"
         )
     out.append("")
     return out
 
 
-def _mean(values: Any) -> float:
-    got = [float(v) for v in values if v is not None]
-    return sum(got) / len(got) if got else float("nan")
+def _cleanable(runs: list[dict]) -> str:
+    """Coverage, coverage of the cleanable cells and the cells reported blocked, of `runs`."""
+    cleanable = mean_spread(r["cleanable_coverage"] for r in runs)
+    blocked = mean_spread(r["blocked_cells"] for r in runs)
+    if cleanable is None or blocked is None:
+        return "-"
+    return f"{_coverage(runs)} ({_pct(cleanable[0])}), {blocked[0]:.0f}"
 
 
 # -- cell formatting ----------------------------------------------------------------------
