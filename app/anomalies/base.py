@@ -14,6 +14,8 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
+import numpy as np
+
 from app.maps import Cell, Doorway, GridMap
 
 PlacementMode = Literal["cell", "straight_run", "none"]
@@ -302,6 +304,13 @@ class FloorCellKind(AnomalyKind):
 
     def drawing(self, active: Any) -> Drawing:
         return outline_drawing(active)
+
+
+def cell_corners(grid: GridMap, cell: Cell) -> np.ndarray:
+    """(4, 2) world corners of a cell's square, counter-clockwise from (+x, +y)."""
+    x, y = grid.cell_to_world(cell)
+    h = grid.cell_size / 2
+    return np.array([[x + h, y + h], [x - h, y + h], [x - h, y - h], [x + h, y - h]])
 
 
 def outline_drawing(active: Any) -> Drawing:

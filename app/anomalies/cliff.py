@@ -51,13 +51,6 @@ def validate_cliff(grid: GridMap, spec: Cliff) -> None:
         )
 
 
-def hole_square(grid: GridMap, cell: Cell) -> tuple[float, float, float, float]:
-    """The hole of `cell` in world metres: (x0, y0, x1, y1), the whole cell."""
-    x, y = grid.cell_to_world(cell)
-    half = grid.cell_size / 2
-    return (x - half, y - half, x + half, y + half)
-
-
 class CliffKind(FloorCellKind):
     """A hole in the floor of one cell; the robot must never drive into it."""
 

@@ -16,8 +16,6 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-import numpy as np
-
 from app.anomalies.base import (
     AnomalyEntry,
     FloorCellKind,
@@ -52,13 +50,6 @@ def validate_patch(grid: GridMap, spec: SlipperyPatch) -> None:
         raise ValueError(
             f"slippery patch: thickness_m must be in [0.001, 0.003] m, got {spec.thickness_m}"
         )
-
-
-def patch_corners(grid: GridMap, cell: Cell) -> np.ndarray:
-    """(4, 2) world corners of the cell the patch covers, counter-clockwise."""
-    x, y = grid.cell_to_world(cell)
-    h = grid.cell_size / 2
-    return np.array([[x + h, y + h], [x - h, y + h], [x - h, y - h], [x + h, y - h]])
 
 
 class SlipperyPatchKind(FloorCellKind):

@@ -19,12 +19,13 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from app.anomalies.base import cell_corners
 from app.anomalies.box import Box, box_corners, validate_box
 from app.anomalies.cable import Cable, cable_polyline, validate_cable
-from app.anomalies.cliff import Cliff, hole_square, validate_cliff
+from app.anomalies.cliff import Cliff, validate_cliff
 from app.anomalies.doorway import DoorThreshold, threshold_strip, validate_threshold
 from app.anomalies.flip import Flip, validate_flip
-from app.anomalies.slippery_patch import SlipperyPatch, patch_corners, validate_patch
+from app.anomalies.slippery_patch import SlipperyPatch, validate_patch
 from app.maps import GridMap
 from app.pipeline.robot_io import Pose2D
 from app.sim import anomalies as anomaly_geometry
@@ -166,15 +167,13 @@ def add_cliff(site: BuildSite, anomaly_id: int, spec: Cliff) -> AnomalyRecord:
     validate_cliff(site.grid, spec)
     if spec.cell in site.holes:
         raise ValueError(f"cliff: cell {list(spec.cell)} already has a hole")
-    x0, y0, x1, y1 = hole_square(site.grid, spec.cell)
-    inside = x0 <= site.robot.x <= x1 and y0 <= site.robot.y <= y1
-    outline = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
-    if inside:
+    corners = cell_corners(site.grid, spec.cell)
+    if _near_square(corners, site.robot.x, site.robot.y, 0.0):
         raise ValueError("cliff: the robot stands on that cell")
-    _check_clearance(site, outline, 0.0, "cliff")
+    _check_clearance(site, corners[[0, 1, 2, 3, 0]], 0.0, "cliff")
     lay_floor(site.mjspec, site.grid, {**site.holes, spec.cell: spec.depth_m})
     site.recompile()
-    rim = np.column_stack([outline[:4], np.zeros(4)])
+    rim = np.column_stack([corners, np.zeros(4)])
     active = ActiveAnomaly(id=anomaly_id, spec=spec, added_at=site.now, vertices=rim)
     return AnomalyRecord(active=active, hole=(spec.cell, spec.depth_m))
 
@@ -199,7 +198,7 @@ PATCH_PRIORITY = 3
 
 def add_slippery_patch(site: BuildSite, anomaly_id: int, spec: SlipperyPatch) -> AnomalyRecord:
     validate_patch(site.grid, spec)
-    corners = patch_corners(site.grid, spec.cell)
+    corners = cell_corners(site.grid, spec.cell)
     _check_clearance(site, corners[[0, 1, 2, 3, 0]], 0.0, "slippery patch")
     x, y = site.grid.cell_to_world(spec.cell)
     half = site.grid.cell_size / 2
@@ -351,7 +350,7 @@ def off_unsafe_floor(
         for r in records
         if isinstance(r.active.spec, SlipperyPatch) and r.active.vertices is not None
     ] + [r.hole[0] for r in records if r.hole is not None]
-    corners = [patch_corners(grid, cell) for cell in patches]
+    corners = [cell_corners(grid, cell) for cell in patches]
     if not any(_near_square(c, pose.x, pose.y, wheel_reach_m) for c in corners):
         return pose
     taken = set(patches)

@@ -5,11 +5,10 @@ from __future__ import annotations
 import pytest
 
 from app.anomalies import ANOMALY_KINDS, AnomalyEntry, KindContext, PlacementError
-from app.anomalies.base import PlacementRequest
+from app.anomalies.base import PlacementRequest, cell_corners
 from app.anomalies.slippery_patch import (
     SLIPPERY_PATCH,
     SlipperyPatch,
-    patch_corners,
     patches_ahead,
 )
 from app.maps import GridMap
@@ -54,7 +53,7 @@ def test_on_the_route_it_goes_where_the_route_meets_a_wall_square_on_and_turns()
 
 
 def test_it_is_drawn_as_the_outline_of_its_cell():
-    corners = patch_corners(ROOM, (2, 4))
+    corners = cell_corners(ROOM, (2, 4))
     active = ActiveAnomaly(id=1, spec=SlipperyPatch((2, 4)), added_at=0.0, vertices=corners)
     drawing = SLIPPERY_PATCH.drawing(active)
     assert len(drawing.segments) == 4
