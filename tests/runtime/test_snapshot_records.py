@@ -22,6 +22,10 @@ def test_the_snapshot_keeps_the_latest_records_and_counts_them_all():
             if all(i["acked_at"] is not None for i in run.interventions):
                 break
     assert len(run.interventions) == asked and len(run.recoveries) >= asked
+    # The report keeps the dicts of settled records: they must still be what the records say.
+    ctl = run.recovery
+    assert run.interventions == [i.to_dict() for i in ctl.interventions]
+    assert run.recoveries == [r.to_dict() for r in ctl.responses]
     # One more request left open: it is listed whatever its age.
     run.submit("inject_detection", "wheels_off_ground", [])
     run.tick()

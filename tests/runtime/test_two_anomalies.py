@@ -68,6 +68,11 @@ def run_case(map_path: str, anomalies: list[dict], hook: Hook | None = None) -> 
         if hook is not None and hook(run):
             hook = None
     assert hook is None, "the hook never acted"
+    # The report reuses settled records' dicts (pre-emptions, failures and requests included
+    # here): they must still say what the records say at the end.
+    ctl = run.recovery
+    assert run.recoveries == [r.to_dict() for r in ctl.responses]
+    assert run.interventions == [i.to_dict() for i in ctl.interventions]
     return run.result().to_dict()
 
 

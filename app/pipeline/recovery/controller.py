@@ -57,7 +57,12 @@ from app.pipeline.recovery.fmea import FmeaRow, FmeaTable, SolutionKind
 from app.pipeline.recovery.interventions import InterventionDesk
 from app.pipeline.recovery.memory import DetectionMemory
 from app.pipeline.recovery.outcome import SweepChecker, review_sweep
-from app.pipeline.recovery.records import Intervention, ResponseOutcome, ResponseRecord
+from app.pipeline.recovery.records import (
+    Intervention,
+    ResponseOutcome,
+    ResponseRecord,
+    SettledDicts,
+)
 from app.pipeline.recovery.responders import Responder, ResponseContext, ResponseError
 from app.pipeline.recovery.responders.manual import TREE as AWAIT_TREE
 
@@ -145,6 +150,8 @@ class RecoveryController:
         self._wall_clock = wall_clock
         self.state = ResponderState.IDLE
         self.responses: list[ResponseRecord] = []
+        self._response_dicts = SettledDicts()
+        self._intervention_dicts = SettledDicts()
         self.detections: list[dict[str, Any]] = []
         self._current: ResponseRecord | None = None
         self._queued_tick: dict[int, int] = {}
@@ -219,8 +226,8 @@ class RecoveryController:
     def report(self) -> dict[str, list[dict[str, Any]]]:
         """The run JSON's `recoveries`, `interventions` and `detections`."""
         return {
-            "recoveries": [r.to_dict() for r in self.responses],
-            "interventions": [i.to_dict() for i in self.interventions],
+            "recoveries": self._response_dicts.of(self.responses),
+            "interventions": self._intervention_dicts.of(self.interventions),
             "detections": list(self.detections),
         }
 

@@ -8,9 +8,10 @@ JSON's `recoveries` and `interventions` entries.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any
+from typing import Any, Protocol
 
 from app.maps import Cell
 from app.pipeline.detection.base import Detection
@@ -66,6 +67,12 @@ class ResponseRecord:
     """What started it: "detection" (a detector's or an injected one), "pre_empted" (planned
     again after a more urgent detection aborted its first response) or "sweep_check" (one more
     sweep of a cable the outcome check still saw)."""
+
+    @property
+    def settled(self) -> bool:
+        """Finished: nothing in its record changes any more (a failed response's request is
+        raised in the same step that ends it)."""
+        return self.outcome is not ResponseOutcome.RUNNING
 
     @property
     def latency_ticks(self) -> int:
@@ -125,6 +132,11 @@ class Intervention:
         return self.acked_at is not None
 
     @property
+    def settled(self) -> bool:
+        """Acknowledged and the run resumed after it: nothing in its record changes any more."""
+        return self.resumed_at is not None
+
+    @property
     def urgency(self) -> tuple[int, int, float, int]:
         """Sort key of the pending list, most urgent first."""
         return urgency_key(self.severity, self.raised_at, self.id)
@@ -141,6 +153,42 @@ class Intervention:
             "response_id": self.response_id,
             "severity": self.severity.to_dict() if self.severity is not None else None,
         }
+
+
+class _Record(Protocol):
+    @property
+    def id(self) -> int: ...
+    @property
+    def settled(self) -> bool: ...
+    def to_dict(self) -> dict[str, Any]: ...
+
+
+class SettledDicts:
+    """`to_dict` of a list of records, made once for each record that has settled.
+
+    The run re-reads its report every time a record changes; a long run holds thousands of
+    records, almost all settled, and serialising them all again each time made a run's per-tick
+    cost grow with its age. Callers must not mutate the dicts: they are shared between reports.
+    """
+
+    def __init__(self) -> None:
+        self._prefix: list[dict[str, Any]] = []
+        """The dicts of the leading records, all settled (records settle mostly in order)."""
+        self._done: dict[int, dict[str, Any]] = {}
+
+    def of(self, records: Sequence[_Record]) -> list[dict[str, Any]]:
+        rest = []
+        for record in records[len(self._prefix) :]:
+            done = self._done.get(record.id)
+            if done is None:
+                done = record.to_dict()
+                if record.settled:
+                    self._done[record.id] = done
+            if not rest and record.id in self._done:
+                self._prefix.append(self._done.pop(record.id))  # it and all before it settled
+            else:
+                rest.append(done)
+        return self._prefix + rest
 
 
 def urgency_key(
