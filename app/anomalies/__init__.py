@@ -21,6 +21,7 @@ from app.anomalies.cable import CABLE
 from app.anomalies.cliff import CLIFF
 from app.anomalies.doorway import DOORWAY
 from app.anomalies.flip import FLIP
+from app.anomalies.object import OBJECT
 from app.anomalies.slippery_patch import SLIPPERY_PATCH
 
 ANOMALY_KINDS: dict[str, AnomalyKind] = {
@@ -30,6 +31,7 @@ ANOMALY_KINDS: dict[str, AnomalyKind] = {
     BOX.name: BOX,
     CLIFF.name: CLIFF,
     SLIPPERY_PATCH.name: SLIPPERY_PATCH,
+    OBJECT.name: OBJECT,
 }
 
 

@@ -80,7 +80,7 @@ class FloorArrayLayout:
         return origins, directions
 
 
-RidgeProfile = Literal["triangle", "round"]
+RidgeProfile = Literal["triangle", "round", "block"]
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,8 @@ class FloorRidge:
 
     "triangle" is a threshold's ridge: `height_m` on the line, falling linearly to the floor
     `base_m / 2` either side. "round" is a cable lying on the floor: a cylinder of diameter
-    `height_m` (its `base_m` is ignored).
+    `height_m` (its `base_m` is ignored). "block" is a low object: `height_m` up to `base_m / 2`
+    either side of the line, with vertical faces; the fake's disc cannot drive into it.
     """
 
     points: np.ndarray
@@ -116,6 +117,8 @@ class FloorRidge:
             out = np.zeros_like(d)
             out[inside] = r + np.sqrt(r * r - d[inside] ** 2)
             return out
+        if self.profile == "block":
+            return np.where(d <= self.half_width_m, self.height_m, 0.0)
         return self.height_m * np.clip(1.0 - d / self.half_width_m, 0.0, None)
 
 
@@ -278,6 +281,15 @@ class KinematicRobot:
         self.floor_features.append(ridge)
         return ridge
 
+    def add_block(
+        self, start: Sequence[float], end: Sequence[float], height_m: float, depth_m: float
+    ) -> FloorRidge:
+        """Stand a low object `depth_m` deep with vertical faces along `start`-`end` (world xy);
+        the disc stops against it as against a wall."""
+        block = FloorRidge(np.array([start, end], dtype=float), height_m, depth_m, "block")
+        self.floor_features.append(block)
+        return block
+
     def add_cable(self, points: Sequence[Sequence[float]], height_m: float = 0.02) -> FloorRidge:
         """Lay a round cable of diameter `height_m` along world (x, y) `points`."""
         cable = FloorRidge(np.array(points, dtype=float), height_m, height_m, "round")
@@ -335,7 +347,12 @@ class KinematicRobot:
         a = np.linspace(0.0, 2 * math.pi, 16, endpoint=False)
         xs = np.concatenate([[x], x + self.radius * np.cos(a)])
         ys = np.concatenate([[y], y + self.radius * np.sin(a)])
-        return not bool(self._pixel_free(xs, ys).all())
+        if not self._pixel_free(xs, ys).all():
+            return True
+        blocks = (f for f in self.floor_features if f.profile == "block")
+        return any(
+            bool((_distance_to_polyline(xs, ys, b.points) <= b.half_width_m).any()) for b in blocks
+        )
 
     def _cast(self, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
         step = min(self.grid.resolution / 2.0, 0.05)

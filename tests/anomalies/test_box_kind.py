@@ -5,8 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.anomalies import ANOMALY_KINDS, KindContext, PlacementError, PlacementRequest
-from app.anomalies.box import BOX, box_corners
+from app.anomalies import (
+    ANOMALY_KINDS,
+    AnomalyEntry,
+    KindContext,
+    PlacementError,
+    PlacementRequest,
+)
+from app.anomalies.box import BOX, Box, box_corners
+from app.anomalies.object import OBJECT, OBJECT_HEIGHT_M
 from app.maps import GridMap, find_doorways
 from app.scenario import Scenario, ScenarioError
 
@@ -65,3 +72,14 @@ def test_a_box_is_drawn_as_its_live_outline():
     drawing = BOX.drawing(active)
     assert len(drawing.segments) == 4
     assert drawing.segments[-1][1] == drawing.segments[0][0]  # closed
+
+
+def test_an_object_is_a_low_box_a_person_removes_and_its_height_is_checked():
+    assert ANOMALY_KINDS["object"] is OBJECT
+    assert OBJECT.cause == "semi_static_object" and OBJECT.removed_by_person
+    spec = OBJECT.sim_spec(AnomalyEntry.make("object", [[2, 4]]))
+    assert spec.height_m == OBJECT_HEIGHT_M and spec.mass_kg == Box((2, 4)).mass_kg
+    assert OBJECT.parse_params({"height_m": 0.07}, "anomalies[0]") == {"height_m": 0.07}
+    for bad in (0.03, 0.2):
+        with pytest.raises(ValueError, match="anomalies\\[0\\].height_m"):
+            OBJECT.parse_params({"height_m": bad}, "anomalies[0]")

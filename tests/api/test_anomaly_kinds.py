@@ -97,7 +97,15 @@ def cord(monkeypatch):
 
 
 def test_each_kind_is_registered_under_its_one_name():
-    assert list(ANOMALY_KINDS) == ["doorway", "cable", "flip", "box", "cliff", "slippery_patch"]
+    assert list(ANOMALY_KINDS) == [
+        "doorway",
+        "cable",
+        "flip",
+        "box",
+        "cliff",
+        "slippery_patch",
+        "object",
+    ]
     fmea_causes = {row["cause"] for row in ROOT_FMEA["rows"]}
     for name, kind in ANOMALY_KINDS.items():
         assert kind.name == name
@@ -147,7 +155,16 @@ def test_a_test_kind_is_offered_and_placed_through_the_api(cord, serve, settings
     ):
         kinds = client.get("/api/anomaly-kinds").json()
         names = [k["name"] for k in kinds]
-        assert names == ["doorway", "cable", "flip", "box", "cliff", "slippery_patch", "test_cord"]
+        assert names == [
+            "doorway",
+            "cable",
+            "flip",
+            "box",
+            "cliff",
+            "slippery_patch",
+            "object",
+            "test_cord",
+        ]
         assert kinds[-1] == cord.describe()
         assert client.post("/api/runs", json={"speed": 20, "pipeline": False}).status_code == 201
         deadline = time.monotonic() + 20

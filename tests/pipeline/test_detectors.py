@@ -124,6 +124,7 @@ def test_bank_injections_enter_where_detector_output_does():
         Cause.CABLE,
         Cause.SHEAR_CLIFF,
         Cause.WHEEL_SLIPPAGE,
+        Cause.SEMI_STATIC_OBJECT,
         Cause.NO_PROGRESS,
     }
     bank.inject("cable", [(2, 2)], anomaly_id="x")

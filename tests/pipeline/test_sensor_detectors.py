@@ -475,6 +475,85 @@ def test_sensor_detectors_refuse_observations_read_without_sensing():
             detector.detect(obs)
 
 
+# -- low objects -----------------------------------------------------------------------------
+
+OBJECT_HEIGHT_M = 0.06
+"""The sim's object: too tall to climb, under the lidar."""
+
+
+def object_across(spot: tuple[float, float], depth_m: float = 0.2) -> tuple[np.ndarray, ...]:
+    """Ends of a low object's centre line, 0.2 m wide across the robot's path, its near face
+    at `spot`."""
+    x, y = spot
+    return np.array([x - 0.1, y + depth_m / 2]), np.array([x + 0.1, y + depth_m / 2])
+
+
+@pytest.mark.parametrize("approach_deg", [90, 60])
+def test_a_low_object_s_face_is_not_taken_for_a_ridge(approach_deg):
+    # Far off, the far row's rays hit the face at a ridge's heights; it is not judged until
+    # the face reads taller than any cable, and then it is a face, not a cable.
+    robot = robot_facing(OPEN_SPOT, math.radians(approach_deg), 0.9)
+    robot.add_block(*object_across(OPEN_SPOT), OBJECT_HEIGHT_M, 0.2)
+    bank = sensor_bank()
+    found = drive(robot, bank, 3.0, planned=((19, 14), (20, 14), (21, 14)))
+    assert Cause.CABLE not in causes(found) and Cause.DOORWAY_BOUNDARY not in causes(found)
+    ridges = bank.detectors["cable"].ridges  # type: ignore[attr-defined]
+    assert ridges.tracks and all(t.verdict is RidgeVerdict.FACE for t in ridges.tracks)
+    assert robot.contacts().bumper  # it drove into it
+
+
+def test_a_cable_off_a_doorway_is_judged_only_once_a_face_would_read_tall():
+    x, y = OPEN_SPOT
+    robot = robot_facing(OPEN_SPOT, math.pi / 2, 0.8)
+    robot.add_cable([(x - 0.10, y), (x + 0.10, y)], CABLE_HEIGHT_M)
+    bank = sensor_bank()
+    found = drive(robot, bank, 2.5)
+    assert causes(found)[:1] == [Cause.CABLE]
+    hit, pose = found[0]
+    # Reported with the bumper about 0.2 m short of the cable's near side (the far row saw it
+    # from 0.35 m): where an object's face would already read taller than a cable.
+    gap = (y - CABLE_HEIGHT_M / 2) - pose.y - ROBOT_RADIUS_M
+    assert 0.12 < gap <= 0.23, gap
+
+
+def test_stalled_against_a_low_object_the_progress_checker_names_it_and_its_cell():
+    # Its near face on the boundary of the next cell up, so that it stands in that cell.
+    face = (OPEN_SPOT[0], OPEN_SPOT[1] + GRID.cell_size / 2 + 0.01)
+    robot = robot_facing(face, math.pi / 2, 0.5)
+    robot.add_block(*object_across(face), OBJECT_HEIGHT_M, 0.2)
+    checker = ProgressChecker(GRID)
+    found = []
+    robot.set_body_velocity(CRUISE, 0.0)
+    for tick in range(round(12.0 / TICK)):
+        obs = Observation.read(robot, GRID, tick=tick, sensing=True, goal_active=True)
+        if (d := checker.detect(obs)) is not None:
+            found.append(d)
+        robot.advance(TICK)
+    (hit,) = found
+    assert hit.cause is Cause.SEMI_STATIC_OBJECT
+    assert hit.evidence["rule"] == "low_object" and hit.evidence["bumper"] is True
+    assert hit.evidence["floor_height_max_m"] > 0.04
+    # The object's cell, where its face stands, not the robot's.
+    assert hit.cells == (GRID.world_to_cell(face[0], face[1] + 0.1),)
+    assert hit.cells != (hit.robot_cell,)
+
+
+def test_stalled_against_a_wall_of_the_map_it_names_no_low_object():
+    # The room's wall above OPEN_SPOT's column: the array's tall points there are the map's.
+    x, _ = OPEN_SPOT
+    robot = KinematicRobot(GRID, Pose2D(x, OPEN_SPOT[1], -math.pi / 2))
+    checker = ProgressChecker(GRID)
+    robot.set_body_velocity(CRUISE, 0.0)
+    found = []
+    for tick in range(round(30.0 / TICK)):
+        obs = Observation.read(robot, GRID, tick=tick, sensing=True, goal_active=True)
+        if (d := checker.detect(obs)) is not None:
+            found.append(d)
+        robot.advance(TICK)
+    assert found and robot.contacts().bumper
+    assert {d.cause for d in found} == {Cause.NO_PROGRESS}
+
+
 # -- the registry ----------------------------------------------------------------------------
 
 
@@ -487,6 +566,7 @@ def test_the_registry_in_each_mode_has_exactly_the_detectors_named():
         Cause.CABLE: OracleDetector,
         Cause.SHEAR_CLIFF: OracleDetector,
         Cause.WHEEL_SLIPPAGE: OracleDetector,
+        Cause.SEMI_STATIC_OBJECT: OracleDetector,
         Cause.NO_PROGRESS: ProgressChecker,
     }
     # No argument is oracle mode. A lift counts only while tilted there too: an upright robot

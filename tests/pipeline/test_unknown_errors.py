@@ -3,6 +3,7 @@ blocked cells in the robot's map. Pure logic: no MuJoCo."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -15,6 +16,7 @@ from app.pipeline.planning.route_planners import planners_avoiding
 from app.pipeline.recovery.fmea import Solution, SolutionKind
 from app.pipeline.recovery.memory import DetectionMemory
 from app.pipeline.recovery.responders import ResponseContext, RetreatResponder
+from app.pipeline.recovery.responders.manual import ManualResponder
 from app.pipeline.robot_io import Contacts, ImuReading, LidarScan, Pose2D
 
 ROOM = "\n".join(["##########"] + ["#........#"] * 2 + ["#D.......#"] + ["#........#"] * 2)
@@ -144,3 +146,18 @@ def test_plans_never_enter_blocked_cells_and_drop_what_they_cut_off():
     assert set(robots_map.reachable_cells()) == {c for c in GRID.reachable_cells() if c[1] < 4}
     assert set(plan_coverage(robots_map, GRID.dock).cells) == set(robots_map.reachable_cells())
     assert not set(path_to(GRID.dock, (1, 1))) & blocked
+
+
+def test_a_manual_message_names_where_the_anomaly_was_sensed():
+    ctx = context()
+    row = Solution(SolutionKind.MANUAL, message="Remove object at {cell}")
+    plan = ManualResponder().plan(dataclasses.replace(ctx, solution=row))
+    assert plan.intervention == "Remove object at [3, 4]"
+    # No cells sensed: the robot's cell when it was detected.
+    nowhere = dataclasses.replace(ctx.detection, cells=())
+    plan = ManualResponder().plan(dataclasses.replace(ctx, solution=row, detection=nowhere))
+    assert plan.intervention == "Remove object at [3, 3]"
+    plain = Solution(SolutionKind.MANUAL, message="Place robot upright")
+    assert ManualResponder().plan(dataclasses.replace(ctx, solution=plain)).intervention == (
+        "Place robot upright"
+    )

@@ -141,6 +141,9 @@ DETECTOR_REGISTRY: dict[str, dict[str, DetectorFactory]] = {
         Cause.CABLE: lambda ctx: OracleDetector(Cause.CABLE, ctx.anomalies),
         Cause.SHEAR_CLIFF: lambda ctx: OracleDetector(Cause.SHEAR_CLIFF, ctx.anomalies),
         Cause.WHEEL_SLIPPAGE: lambda ctx: OracleDetector(Cause.WHEEL_SLIPPAGE, ctx.anomalies),
+        Cause.SEMI_STATIC_OBJECT: lambda ctx: OracleDetector(
+            Cause.SEMI_STATIC_OBJECT, ctx.anomalies
+        ),
         # No oracle knows an error nobody listed: the progress checker watches in both modes.
         Cause.NO_PROGRESS: lambda ctx: ProgressChecker(ctx.grid),
     },

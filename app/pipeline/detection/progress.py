@@ -8,6 +8,10 @@ does not show, a wheel caught on something. It names the cells of what the robot
 against only when its senses show something there: lidar returns in front of it that are not
 the walls of its map (an object's face). Against a wall it knows, or with nothing seen, it names
 no cell: the stall is real, but no cell of the floor is to blame.
+
+One stall it can name: with the bumper pressed, no lidar return there and the floor array
+reading something taller than a ridge just ahead, off the map's walls, the robot is against an
+object too low for the lidar (`SEMI_STATIC_OBJECT`), which only a person can take away.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from app.maps import Cell, GridMap
 from app.pipeline.detection.base import Cause, Detection, Observation
 from app.pipeline.detection.floor import (
     LIDAR_WALL_CLEARANCE_M,
+    FloorProfile,
     WallProximity,
     unmapped_returns,
 )
@@ -34,6 +39,11 @@ OBJECT_REACH_M = 0.15
 """A lidar return off the map's walls within this distance of the rim, in front of the robot
 (within `OBJECT_SECTOR_RAD` of the heading), is what it presses against."""
 OBJECT_SECTOR_RAD = math.radians(60.0)
+LOW_OBJECT_MIN_M = 0.030
+"""Floor-array points above this (the top of the ridge band: cables and thresholds read at most
+2 cm) in front of a pressed bumper are a low object's face or top."""
+LOW_OBJECT_MIN_POINTS = 3
+"""...when there are at least this many (one stray range is not an object)."""
 
 
 @dataclass
@@ -62,6 +72,7 @@ class ProgressChecker:
     cause: Cause = field(default=Cause.NO_PROGRESS, init=False)
     _ref: _Reference | None = field(default=None, init=False, repr=False)
     _walls: WallProximity | None = field(default=None, init=False, repr=False)
+    _floor_walls: WallProximity | None = field(default=None, init=False, repr=False)
 
     def detect(self, obs: Observation) -> Detection | None:
         # An observation that does not say (one built by hand for another detector's test)
@@ -78,16 +89,23 @@ class ProgressChecker:
             return None
         moved = math.hypot(obs.pose.x - ref.x, obs.pose.y - ref.y)
         self._ref = _Reference(obs.sim_time, obs.pose.x, obs.pose.y, travel)
+        cause, cells = self.cause, self.blocking_cells(obs)
+        evidence: dict[str, object] = {
+            "rule": "no_progress",
+            "progress_m": round(moved, 3),
+            "window_s": self.window_s,
+            "wheel_travel_m": round(travel - ref.travel, 3),
+            "bumper": obs.contacts.bumper,
+        }
+        if not cells and obs.contacts.bumper:
+            low, height = self.low_object(obs)
+            if low:
+                cause, cells = Cause.SEMI_STATIC_OBJECT, low
+                evidence.update(rule="low_object", floor_height_max_m=round(height, 4))
         return Detection(
-            cause=self.cause,
-            cells=self.blocking_cells(obs),
-            evidence={
-                "rule": "no_progress",
-                "progress_m": round(moved, 3),
-                "window_s": self.window_s,
-                "wheel_travel_m": round(travel - ref.travel, 3),
-                "bumper": obs.contacts.bumper,
-            },
+            cause=cause,
+            cells=cells,
+            evidence=evidence,
             sim_time=obs.sim_time,
             tick=obs.tick,
             robot_cell=obs.cell,
@@ -111,6 +129,35 @@ class ProgressChecker:
         cells = {grid.world_to_cell(float(x), float(y)) for x, y in points[ahead & close]}
         floor = sorted(c for c in cells if grid.is_reachable(c) and c not in (obs.cell, grid.dock))
         return tuple(floor)
+
+    def low_object(self, obs: Observation) -> tuple[tuple[Cell, ...], float]:
+        """The floor cells where the floor array reads something taller than a ridge just in
+        front of the rim, off the map's walls and away from lidar returns, and the tallest
+        reading; nothing without a map or a floor scan."""
+        grid, scan, pose = self.grid, obs.floor_scan, obs.pose
+        if grid is None or scan is None:
+            return (), 0.0
+        if self._floor_walls is None or self._floor_walls.grid is not grid:
+            self._floor_walls = WallProximity(grid)
+        if self._walls is None or self._walls.grid is not grid:
+            self._walls = WallProximity(grid, LIDAR_WALL_CLEARANCE_M)
+        obstacles = None if obs.lidar is None else unmapped_returns(obs.lidar, pose, self._walls)
+        profile = FloorProfile.read(
+            scan, pose, obs.imu.quat, self._floor_walls, obstacles=obstacles
+        )
+        pts = profile.points
+        with np.errstate(invalid="ignore"):
+            tall = profile.usable & (pts[:, 2] > LOW_OBJECT_MIN_M)
+        dx, dy = pts[:, 0] - pose.x, pts[:, 1] - pose.y
+        with np.errstate(invalid="ignore"):
+            ahead = np.abs(wrap_angle(np.arctan2(dy, dx) - pose.yaw)) <= OBJECT_SECTOR_RAD
+            close = np.hypot(dx, dy) <= self.radius_m + OBJECT_REACH_M
+        found = pts[tall & ahead & close]
+        if len(found) < LOW_OBJECT_MIN_POINTS:
+            return (), 0.0
+        cells = {grid.world_to_cell(float(x), float(y)) for x, y, _ in found}
+        floor = sorted(c for c in cells if grid.is_reachable(c) and c not in (obs.cell, grid.dock))
+        return tuple(floor), float(found[:, 2].max())
 
     def reset(self) -> None:
         self._ref = None

@@ -97,6 +97,21 @@ sim's is 6 cm wide at the base); a cable on a doorway's far side lies beyond."""
 DOOR_ANGLE_TOL_RAD = math.radians(25.0)
 """...and it runs along the doorway's wall within this angle (a threshold lies jamb to jamb)."""
 
+FACE_MIN_M = 0.025
+"""Off a doorway, a trusted point above this is not a ridge's: a cable reads 19.5 mm at most
+(DESIGN.md section 4). In a doorway a cable may lie on the threshold, the two up to ~4 cm."""
+
+FACE_HOLD_M = 0.21
+"""Off a doorway, a ridge is not judged before its nearest point is this close ahead of the
+bumper (or `JUDGE_BY_M`). Farther away the far row's rays hit the face of an object too low for
+the lidar exactly as they hit a ridge's near flank, at the ray's own height there; from about
+0.22 m the row is above any cable (it dips 0.07 m over 0.35 m: 0.07 - 0.2 * 0.21 = 28 mm), so a
+face then reads taller than `FACE_MIN_M` and a cable no longer reads at all."""
+
+FACE_GAP_M = 0.05
+"""A track is an object's face when points taller than `FACE_MIN_M`, off every doorway, lie
+this close to the points it gained in the same sweep."""
+
 DIRECTION_MIN_M = 0.06
 """A ridge whose points span less than this along their line has no direction of its own (the
 ridge's 2 cm flank band and the range noise swamp it): in a doorway's opening it is judged with
@@ -184,6 +199,9 @@ class RidgeVerdict(StrEnum):
     """A straight line across a doorway of the robot's map."""
     CABLE = "cable"
     """A thin ridge that is not a straight line across a doorway."""
+    FACE = "face"
+    """Not a ridge: the bottom of something taller (its points rise out of the ridge band where
+    they are, out of a doorway), which no ridge detector reports."""
 
 
 @dataclass(frozen=True)
@@ -332,6 +350,7 @@ class RidgeSensor:
             obstacles=obstacles,
         )
         self.tracks = [t for t in self.tracks if now - t.last_seen <= TRACK_FORGET_S]
+        tall = self.tall_points(profile)
         joined: dict[int, list[np.ndarray]] = {}
         for group in self.raised_groups(profile):
             track = next(
@@ -357,16 +376,34 @@ class RidgeSensor:
             track.last_seen = now
             track.sweeps.append(np.concatenate(groups))
             track.confirmed = track.confirmed or track.run >= MIN_SWEEPS
+            face = _min_distance(track.sweeps[-1][:, :2], tall) <= FACE_GAP_M
+            if track.verdict is None and face:
+                track.verdict = RidgeVerdict.FACE
             if track.verdict is None and track.confirmed and self._ready(track, obs):
                 self._judge(track)
         return self.tracks
 
-    @staticmethod
-    def _ready(track: RidgeTrack, obs: Observation) -> bool:
+    def tall_points(self, profile: FloorProfile) -> np.ndarray:
+        """(M, 2) world xy of the sweep's trusted points taller than any cable
+        (`FACE_MIN_M`), outside every doorway's opening."""
+        z = profile.points[:, 2]
+        with np.errstate(invalid="ignore"):
+            xy = profile.points[profile.usable & (z > FACE_MIN_M), :2]
+        for opening in self.openings:
+            if len(xy):
+                xy = xy[~opening.holds(xy)]
+        return xy
+
+    def _ready(self, track: RidgeTrack, obs: Observation) -> bool:
         pts = track.points[:, :2]
-        if len(pts) >= LINE_MIN_POINTS and RidgeLine.fit(pts).length_m >= JUDGE_LENGTH_M:
+        nearest = float(distance_ahead(obs.pose, pts).min())
+        if nearest <= JUDGE_BY_M:
             return True
-        return bool(distance_ahead(obs.pose, pts).min() <= JUDGE_BY_M)
+        if len(pts) < LINE_MIN_POINTS or RidgeLine.fit(pts).length_m < JUDGE_LENGTH_M:
+            return False
+        # In a doorway no object is told from a threshold (see `tall_points`): no need to wait.
+        in_doorway = any(o.holds(pts).mean() >= DOOR_POINT_SHARE for o in self.openings)
+        return in_doorway or nearest <= FACE_HOLD_M
 
     @staticmethod
     def raised_groups(profile: FloorProfile) -> list[np.ndarray]:
