@@ -68,6 +68,7 @@ CASES = (
     "cliff",
     "slippery_patch",
     "object",
+    "rug",
 )
 """`none` is the baseline (no anomaly, pipeline on, run once per map): the other cases' overhead
 is their sim time minus its. `box`: a box the map does not show, on the route 8 or more cells
@@ -77,7 +78,8 @@ lying along its lane from the door cell on; `flip_during_cable`: the `cable` cas
 knocked over 2 s into the cable's recovery; `cliff`: a hole in the floor of the cell the
 `box` case uses (its cell is reported as blocked); `slippery_patch`: a frictionless cell where
 the initial route first meets a wall square on and turns (the kind's own placement); `object`: a
-6 cm object (below the lidar) on the `box` case's cell, which a person is asked to remove."""
+6 cm object (below the lidar) on the `box` case's cell, which a person is asked to remove; `rug`:
+a 1 cm mat with more grip on the same cell, crossed square on and slowly."""
 
 FLIP_INTO_CABLE_S = 2.0
 
@@ -87,7 +89,7 @@ def anomalies_for(name: str, case: str) -> list[dict]:
     flip = [{"type": "flip", "at_s": 30}]
     doors = [{"type": "doorway", "cell": list(d.cells[0])} for d in find_doorways(grid)]
     cable = [{"type": "cable", "cells": open_floor_cable(grid)}]
-    if case in ("box", "cliff", "object"):
+    if case in ("box", "cliff", "object", "rug"):
         return [{"type": case, "cell": list(box_on_route(grid))}]
     if case == "slippery_patch":
         return [{"type": "slippery_patch", "cell": list(patch_on_route(grid))}]

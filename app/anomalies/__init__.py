@@ -22,6 +22,7 @@ from app.anomalies.cliff import CLIFF
 from app.anomalies.doorway import DOORWAY
 from app.anomalies.flip import FLIP
 from app.anomalies.object import OBJECT
+from app.anomalies.rug import RUG
 from app.anomalies.slippery_patch import SLIPPERY_PATCH
 
 ANOMALY_KINDS: dict[str, AnomalyKind] = {
@@ -32,6 +33,7 @@ ANOMALY_KINDS: dict[str, AnomalyKind] = {
     CLIFF.name: CLIFF,
     SLIPPERY_PATCH.name: SLIPPERY_PATCH,
     OBJECT.name: OBJECT,
+    RUG.name: RUG,
 }
 
 

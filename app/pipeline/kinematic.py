@@ -82,6 +82,10 @@ class FloorArrayLayout:
 
 RidgeProfile = Literal["triangle", "round", "block"]
 
+CLIMBABLE_M = 0.03
+"""The fake drives over features up to this high (ridges, cables, rugs) and stops at taller
+blocks."""
+
 
 @dataclass(frozen=True)
 class FloorRidge:
@@ -89,8 +93,9 @@ class FloorRidge:
 
     "triangle" is a threshold's ridge: `height_m` on the line, falling linearly to the floor
     `base_m / 2` either side. "round" is a cable lying on the floor: a cylinder of diameter
-    `height_m` (its `base_m` is ignored). "block" is a low object: `height_m` up to `base_m / 2`
-    either side of the line, with vertical faces; the fake's disc cannot drive into it.
+    `height_m` (its `base_m` is ignored). "block" is a flat-topped feature: `height_m` up to
+    `base_m / 2` either side of the line, with vertical faces (a low object, or a rug); the
+    fake's disc cannot drive into one taller than `CLIMBABLE_M`.
     """
 
     points: np.ndarray
@@ -284,8 +289,9 @@ class KinematicRobot:
     def add_block(
         self, start: Sequence[float], end: Sequence[float], height_m: float, depth_m: float
     ) -> FloorRidge:
-        """Stand a low object `depth_m` deep with vertical faces along `start`-`end` (world xy);
-        the disc stops against it as against a wall."""
+        """Stand a flat-topped block `depth_m` deep with vertical faces along `start`-`end`
+        (world xy): a low object, which the disc stops against as against a wall, or, up to
+        `CLIMBABLE_M` high, a rug it drives onto."""
         block = FloorRidge(np.array([start, end], dtype=float), height_m, depth_m, "block")
         self.floor_features.append(block)
         return block
@@ -349,7 +355,9 @@ class KinematicRobot:
         ys = np.concatenate([[y], y + self.radius * np.sin(a)])
         if not self._pixel_free(xs, ys).all():
             return True
-        blocks = (f for f in self.floor_features if f.profile == "block")
+        blocks = (
+            f for f in self.floor_features if f.profile == "block" and f.height_m > CLIMBABLE_M
+        )
         return any(
             bool((_distance_to_polyline(xs, ys, b.points) <= b.half_width_m).any()) for b in blocks
         )

@@ -37,6 +37,8 @@ class FailureReason(StrEnum):
     the edge."""
     STUCK_SLIPPING = "stuck_slipping"
     """No progress within a cell of a slippery patch (the wheels spin, the robot stays)."""
+    STUCK_ON_RUG = "stuck_on_rug"
+    """No progress within a cell of a rug (never measured: the robot climbs a 1 cm rug)."""
     STUCK = "stuck"
     """No progress anywhere else."""
     CELLS_MISSED = "cells_missed"

@@ -17,9 +17,10 @@ from app.anomalies.cable import Cable
 from app.anomalies.cliff import Cliff
 from app.anomalies.doorway import DoorThreshold, StripPlacement
 from app.anomalies.flip import Flip
+from app.anomalies.rug import Rug
 from app.anomalies.slippery_patch import SlipperyPatch
 
-AnomalySpec = DoorThreshold | Cable | Flip | Box | Cliff | SlipperyPatch
+AnomalySpec = DoorThreshold | Cable | Flip | Box | Cliff | SlipperyPatch | Rug
 
 
 @dataclass(frozen=True)

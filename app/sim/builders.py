@@ -25,6 +25,7 @@ from app.anomalies.cable import Cable, cable_polyline, validate_cable
 from app.anomalies.cliff import Cliff, validate_cliff
 from app.anomalies.doorway import DoorThreshold, threshold_strip, validate_threshold
 from app.anomalies.flip import Flip, validate_flip
+from app.anomalies.rug import Rug, validate_rug
 from app.anomalies.slippery_patch import SlipperyPatch, validate_patch
 from app.maps import GridMap
 from app.pipeline.robot_io import Pose2D
@@ -198,25 +199,59 @@ PATCH_PRIORITY = 3
 
 def add_slippery_patch(site: BuildSite, anomaly_id: int, spec: SlipperyPatch) -> AnomalyRecord:
     validate_patch(site.grid, spec)
+    # No friction at all (condim 1): see app/anomalies/slippery_patch.py.
+    return _add_floor_slab(
+        site,
+        anomaly_id,
+        spec,
+        names.PATCH_BODY.format(id=anomaly_id),
+        "slippery patch",
+        spec.thickness_m,
+        {"condim": 1, "rgba": [0.55, 0.8, 0.95, 0.6]},
+    )
+
+
+def add_rug(site: BuildSite, anomaly_id: int, spec: Rug) -> AnomalyRecord:
+    validate_rug(site.grid, spec)
+    return _add_floor_slab(
+        site,
+        anomaly_id,
+        spec,
+        names.RUG_BODY.format(id=anomaly_id),
+        "rug",
+        spec.height_m,
+        {"friction": [spec.friction, 0.005, 0.0001], "rgba": [0.75, 0.55, 0.3, 0.8]},
+    )
+
+
+def _add_floor_slab(
+    site: BuildSite,
+    anomaly_id: int,
+    spec: SlipperyPatch | Rug,
+    body_name: str,
+    what: str,
+    thickness_m: float,
+    geom: dict[str, Any],
+) -> AnomalyRecord:
+    """A static slab `thickness_m` thick over the whole of `spec.cell`, whose contact
+    parameters (`geom`) take precedence over the wheels' and caster's."""
     corners = cell_corners(site.grid, spec.cell)
-    _check_clearance(site, corners[[0, 1, 2, 3, 0]], 0.0, "slippery patch")
+    _check_clearance(site, corners[[0, 1, 2, 3, 0]], 0.0, what)
     x, y = site.grid.cell_to_world(spec.cell)
     half = site.grid.cell_size / 2
-    body_name = names.PATCH_BODY.format(id=anomaly_id)
     body = site.mjspec.worldbody.add_body(name=body_name, pos=[x, y, 0.0])
     body.add_geom(
         type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=[half, half, spec.thickness_m / 2],
-        pos=[0.0, 0.0, spec.thickness_m / 2],
-        condim=1,
+        size=[half, half, thickness_m / 2],
+        pos=[0.0, 0.0, thickness_m / 2],
         priority=PATCH_PRIORITY,
         contype=names.COLLIDE_SOLID,
         conaffinity=names.COLLIDE_SOLID,
         group=names.GROUP_ANOMALY,
-        rgba=[0.55, 0.8, 0.95, 0.6],
+        **geom,
     )
     site.recompile()
-    vertices = np.column_stack([corners, np.full(4, spec.thickness_m)])
+    vertices = np.column_stack([corners, np.full(4, thickness_m)])
     active = ActiveAnomaly(id=anomaly_id, spec=spec, added_at=site.now, vertices=vertices)
     return AnomalyRecord(active=active, body_names=(body_name,))
 
@@ -228,6 +263,7 @@ BUILDERS: dict[type, Callable[[BuildSite, int, Any], AnomalyRecord]] = {
     Box: add_box,
     Cliff: add_cliff,
     SlipperyPatch: add_slippery_patch,
+    Rug: add_rug,
 }
 """The builder of each simulator spec type."""
 

@@ -51,6 +51,7 @@ ANOMALY_PREFIX = "anomaly{id}_"
 THRESHOLD_BODY = "anomaly{id}_threshold"
 BOX_BODY = "anomaly{id}_box"
 PATCH_BODY = "anomaly{id}_slippery_patch"
+RUG_BODY = "anomaly{id}_rug"
 FLIP_NAME = "flip"
 
 # Geom groups: the range sensors see only the world groups, never the robot's own geoms.

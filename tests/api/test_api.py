@@ -279,14 +279,14 @@ def test_detection_injection(client):
 def test_two_open_requests_are_listed_most_severe_first_and_acknowledged_one_by_one(client):
     client.post("/api/runs", json={"speed": "max"})
     wait_for(client, lambda s: s["cleaned_cells"] >= 3)
-    # A cause without a responder asks for help (transient info); a flip then asks too.
-    detection = {"cause": "small_surface_change", "cells": [[3, 3]]}
+    # A manual row asks for help (permanent warning); a flip then asks too (permanent error).
+    detection = {"cause": "semi_static_object", "cells": [[3, 3]]}
     assert client.post("/api/runs/current/detections", json=detection).status_code == 202
     wait_for(client, lambda s: s["pending_interventions"])
     client.post("/api/runs/current/detections", json={"cause": "wheels_off_ground"})
     snap = wait_for(client, lambda s: len(s["pending_interventions"]) == 2)
     pending = snap["pending_interventions"]
-    assert [i["cause"] for i in pending] == ["wheels_off_ground", "small_surface_change"]
+    assert [i["cause"] for i in pending] == ["wheels_off_ground", "semi_static_object"]
     assert pending[0]["severity"] == {"kind": "permanent", "level": "error"}
     listed = client.get("/api/runs/current/interventions").json()
     assert [i["id"] for i in listed] == [i["id"] for i in pending]

@@ -125,6 +125,7 @@ def test_bank_injections_enter_where_detector_output_does():
         Cause.SHEAR_CLIFF,
         Cause.WHEEL_SLIPPAGE,
         Cause.SEMI_STATIC_OBJECT,
+        Cause.SMALL_SURFACE_CHANGE,
         Cause.NO_PROGRESS,
     }
     bank.inject("cable", [(2, 2)], anomaly_id="x")

@@ -92,13 +92,13 @@ def flip_detection(tick: int) -> Detection:
     return Detection(Cause.WHEELS_OFF_GROUND, (), {}, tick * 0.05, tick=tick, robot_cell=(4, 4))
 
 
-def make(replan=True, auto_ack_s=None, acked=None):
+def make(replan=True, auto_ack_s=None, acked=None, responders=None):
     grid = GridMap.from_text(ROOMS)
     ex = FakeExecutor()
     bus = EventBus()
     ctl = RecoveryController(
         FMEA,
-        default_responders(),
+        default_responders() if responders is None else responders,
         ex,
         grid,
         replan=replan,
@@ -260,7 +260,9 @@ def test_most_severe_detection_first_and_others_queued():
 
 
 def test_a_cause_without_a_responder_raises_an_intervention_saying_so():
-    ctl, ex, _ = make()
+    registry = default_responders()
+    del registry["perpendicular_alignment_and_speed"]
+    ctl, ex, _ = make(responders=registry)
     rug = Detection(
         Cause.SMALL_SURFACE_CHANGE, (), {}, 0.0, tick=3, source=DetectionSource.INJECTED
     )

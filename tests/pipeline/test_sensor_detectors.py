@@ -33,6 +33,7 @@ from app.pipeline.detection.ridges import (
 )
 from app.pipeline.detection.slippage import WheelSlippageDetector
 from app.pipeline.detection.stranding import UPRIGHT_TILT_RAD, HighCentredDetector
+from app.pipeline.detection.surface import SurfaceChangeDetector
 from app.pipeline.detection.threshold import ThresholdDetector
 from app.pipeline.detection.wheels import WheelsOffGroundDetector
 from app.pipeline.kinematic import FloorArrayLayout, KinematicRobot
@@ -516,6 +517,33 @@ def test_a_cable_off_a_doorway_is_judged_only_once_a_face_would_read_tall():
     assert 0.12 < gap <= 0.23, gap
 
 
+@pytest.mark.parametrize("approach_deg", [90, 45])
+def test_a_rug_s_edge_is_a_surface_change_not_a_cable(approach_deg):
+    # A mat 1 cm thick, one cell deep, across the robot's path: the array sees a step up to a
+    # plateau that never reads as high as a cable.
+    robot = robot_facing(OPEN_SPOT, math.radians(approach_deg), 0.9)
+    a, b = object_across(OPEN_SPOT, depth_m=GRID.cell_size)
+    robot.add_block(a, b, 0.010, GRID.cell_size)
+    found = drive(robot, sensor_bank(), 2.0, planned=((19, 14), (20, 14), (21, 14)))
+    assert causes(found)[:1] == [Cause.SMALL_SURFACE_CHANGE], causes(found)
+    assert Cause.CABLE not in causes(found) and Cause.DOORWAY_BOUNDARY not in causes(found)
+    hit, pose = found[0]
+    assert hit.evidence["verdict"] == "surface"
+    assert hit.evidence["height_max_m"] <= 0.016
+    assert distance_to_line(pose, a, b) - GRID.cell_size / 2 > ROBOT_RADIUS_M  # still short
+
+
+def test_a_cable_s_flank_climbs_above_a_rug_s_height_before_it_is_judged():
+    # The rule the surface verdict stands on: judged, a cable has been seen up to its top.
+    x, y = OPEN_SPOT
+    for approach_deg in (90, 45):
+        robot = robot_facing(OPEN_SPOT, math.radians(approach_deg), 0.8)
+        robot.add_cable([(x - 0.3, y), (x + 0.3, y)], CABLE_HEIGHT_M)
+        found = drive(robot, sensor_bank(), 2.5)
+        assert causes(found)[:1] == [Cause.CABLE], approach_deg
+        assert found[0][0].evidence["height_max_m"] > 0.017
+
+
 def test_stalled_against_a_low_object_the_progress_checker_names_it_and_its_cell():
     # Its near face on the boundary of the next cell up, so that it stands in that cell.
     face = (OPEN_SPOT[0], OPEN_SPOT[1] + GRID.cell_size / 2 + 0.01)
@@ -567,6 +595,7 @@ def test_the_registry_in_each_mode_has_exactly_the_detectors_named():
         Cause.SHEAR_CLIFF: OracleDetector,
         Cause.WHEEL_SLIPPAGE: OracleDetector,
         Cause.SEMI_STATIC_OBJECT: OracleDetector,
+        Cause.SMALL_SURFACE_CHANGE: OracleDetector,
         Cause.NO_PROGRESS: ProgressChecker,
     }
     # No argument is oracle mode. A lift counts only while tilted there too: an upright robot
@@ -589,6 +618,7 @@ def test_the_registry_in_each_mode_has_exactly_the_detectors_named():
         "cliff": CliffDetector,
         "progress": ProgressChecker,
         "wheel_slippage": WheelSlippageDetector,
+        "surface_change": SurfaceChangeDetector,
     }
     assert all(sensors.oracle(cause) is None for cause in Cause)
     threshold, cable = sensors.detectors["threshold"], sensors.detectors["cable"]

@@ -7,16 +7,19 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 
 from app.maps import GridMap, without_cells
+from app.pipeline.behaviour.instructions import InstructionKind
 from app.pipeline.detection.base import Cause, Detection, Observation
 from app.pipeline.detection.progress import ProgressChecker
 from app.pipeline.planning.coverage import plan_coverage
 from app.pipeline.planning.route_planners import planners_avoiding
 from app.pipeline.recovery.fmea import Solution, SolutionKind
 from app.pipeline.recovery.memory import DetectionMemory
-from app.pipeline.recovery.responders import ResponseContext, RetreatResponder
+from app.pipeline.recovery.responders import ResponseContext, ResponseError, RetreatResponder
 from app.pipeline.recovery.responders.manual import ManualResponder
+from app.pipeline.recovery.responders.surface import CROSSING_SPEED_M_S, SurfaceChangeResponder
 from app.pipeline.robot_io import Contacts, ImuReading, LidarScan, Pose2D
 
 ROOM = "\n".join(["##########"] + ["#........#"] * 2 + ["#D.......#"] + ["#........#"] * 2)
@@ -161,3 +164,37 @@ def test_a_manual_message_names_where_the_anomaly_was_sensed():
     assert ManualResponder().plan(dataclasses.replace(ctx, solution=plain)).intervention == (
         "Place robot upright"
     )
+
+
+def test_a_surface_change_is_crossed_square_on_and_slowly_from_where_the_route_meets_it():
+    x, y = GRID.cell_to_world((3, 2))
+    rug = Detection(Cause.SMALL_SURFACE_CHANGE, ((3, 5),), {}, 10.0, robot_cell=(3, 2))
+    ctx = ResponseContext(
+        grid=GRID,
+        detection=rug,
+        solution=Solution(SolutionKind.BT, tree="perpendicular_alignment_and_speed"),
+        robot_cell=(3, 2),
+        pose=Pose2D(x, y, 0.0),
+        planned_cells=((3, 3), (3, 4), (3, 5), (3, 6)),
+    )
+    plan = SurfaceChangeResponder().plan(ctx)
+    kinds = [i.kind for i in plan.instructions]
+    assert kinds == [
+        InstructionKind.MOVE,
+        InstructionKind.MOVE,
+        InstructionKind.TURN_TO,
+        InstructionKind.DRIVE,
+    ]
+    turn, drive = plan.instructions[-2:]
+    assert turn.heading == 0.0  # east, square on to the rug's west edge
+    assert drive.speed == CROSSING_SPEED_M_S and drive.distance_m == 2 * GRID.cell_size
+    assert plan.details["approach_cell"] == [3, 4]
+    assert plan.details["crossed_cells"] == [[3, 5], [3, 6]]
+    assert (3, 5) in plan.traversed_cells
+    # Off the route: from the free side nearest the robot.
+    off = SurfaceChangeResponder().plan(dataclasses.replace(ctx, planned_cells=()))
+    assert off.details["approach_cell"] == [3, 4]
+    with pytest.raises(ResponseError):
+        SurfaceChangeResponder().plan(
+            dataclasses.replace(ctx, detection=dataclasses.replace(rug, cells=()))
+        )

@@ -229,13 +229,13 @@ def test_ack_and_inject_detection_commands(map_path):
     run = make_run(map_path, [], auto_ack_s=None)
     for _ in range(40):
         run.tick()
-    injected = run.submit("inject_detection", "small_surface_change", [[3, 3]])
+    injected = run.submit("inject_detection", "semi_static_object", [[3, 3]])
     run.tick()
-    assert injected.result(timeout=1) == {"cause": "small_surface_change", "cells": [[3, 3]]}
+    assert injected.result(timeout=1) == {"cause": "semi_static_object", "cells": [[3, 3]]}
     assert run.snapshot.detail == "awaiting_intervention"
     (pending,) = run.snapshot.pending_interventions
-    assert "No responder for solution 'perpendicular_alignment_and_speed'" in pending.message
-    assert run.recoveries[0]["outcome"] == "no_responder"
+    assert pending.message == "Remove object at [3, 3]"
+    assert run.recoveries[0]["tree"] == "await_manual_intervention"
     assert run.detections[0]["source"] == "injected"
     unknown = run.submit("ack", pending.id + 7)
     run.tick()
@@ -258,7 +258,7 @@ def test_two_requests_stay_pending_most_severe_first_until_each_is_acknowledged(
     run = make_run(map_path, [], auto_ack_s=None)
     for _ in range(40):
         run.tick()
-    run.submit("inject_detection", "small_surface_change", [[3, 3]])  # no responder yet: help
+    run.submit("inject_detection", "semi_static_object", [[3, 3]])  # a manual row: help
     run.tick()
     run.tick()
     (help_request,) = run.snapshot.pending_interventions
@@ -266,10 +266,10 @@ def test_two_requests_stay_pending_most_severe_first_until_each_is_acknowledged(
     run.tick()
     run.tick()
     pending = run.snapshot.pending_interventions
-    assert [i.cause for i in pending] == ["wheels_off_ground", "small_surface_change"]
+    assert [i.cause for i in pending] == ["wheels_off_ground", "semi_static_object"]
     assert [(i.severity.kind.value, i.severity.level.value) for i in pending] == [
         ("permanent", "error"),
-        ("transient", "info"),
+        ("permanent", "warning"),
     ]
     upright = pending[0]
     acked = run.submit("ack", upright.id)

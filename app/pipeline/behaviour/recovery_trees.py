@@ -12,9 +12,8 @@ wheel-drop switches after backing off a ridge), which fails the tree like a fail
 `await_manual_intervention` only stops the robot and stays RUNNING: the responder controller
 ends it once the person has acknowledged and the robot is upright.
 
-`retreat_and_navigate_around` and `perpendicular_alignment_and_speed` (shear cliff, wheel
-slippage, small surface change) are instruction runners too; no responder generates their
-instructions yet, so the controller answers those causes with a manual intervention.
+`retreat_and_navigate_around` (shear cliff, wheel slippage, no progress) and
+`perpendicular_alignment_and_speed` (small surface change) are instruction runners too.
 """
 
 from __future__ import annotations

@@ -30,6 +30,7 @@ from app.pipeline.detection.progress import ProgressChecker
 from app.pipeline.detection.ridges import RidgeSensor
 from app.pipeline.detection.slippage import WheelSlippageDetector
 from app.pipeline.detection.stranding import HighCentredDetector
+from app.pipeline.detection.surface import SurfaceChangeDetector
 from app.pipeline.detection.threshold import ThresholdDetector
 from app.pipeline.detection.wheels import WheelsOffGroundDetector
 from app.quoting import quote
@@ -144,6 +145,9 @@ DETECTOR_REGISTRY: dict[str, dict[str, DetectorFactory]] = {
         Cause.SEMI_STATIC_OBJECT: lambda ctx: OracleDetector(
             Cause.SEMI_STATIC_OBJECT, ctx.anomalies
         ),
+        Cause.SMALL_SURFACE_CHANGE: lambda ctx: OracleDetector(
+            Cause.SMALL_SURFACE_CHANGE, ctx.anomalies
+        ),
         # No oracle knows an error nobody listed: the progress checker watches in both modes.
         Cause.NO_PROGRESS: lambda ctx: ProgressChecker(ctx.grid),
     },
@@ -156,10 +160,11 @@ DETECTOR_REGISTRY: dict[str, dict[str, DetectorFactory]] = {
         "cliff": lambda ctx: CliffDetector(ctx.map()),
         "progress": lambda ctx: ProgressChecker(ctx.map()),
         "wheel_slippage": lambda ctx: WheelSlippageDetector(),
+        "surface_change": lambda ctx: SurfaceChangeDetector(ctx.ridges()),
     },
 }
 """The registry: detection mode -> detector name -> how to build it. Causes without a detector
-in a mode (small_surface_change, ...) can still be injected."""
+in a mode can still be injected."""
 
 
 def build_detectors(

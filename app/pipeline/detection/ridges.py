@@ -108,6 +108,11 @@ the lidar exactly as they hit a ridge's near flank, at the ray's own height ther
 0.22 m the row is above any cable (it dips 0.07 m over 0.35 m: 0.07 - 0.2 * 0.21 = 28 mm), so a
 face then reads taller than `FACE_MIN_M` and a cable no longer reads at all."""
 
+SURFACE_MAX_M = 0.016
+"""Off a doorway, a judged track whose points all stay at or below this is a step up to a low
+plateau (a rug 1 cm thick reads 10-14 mm, pitch and noise included), not a ridge: by the time
+a track is judged the far row has climbed a cable's flank to its top (19.5 mm)."""
+
 FACE_GAP_M = 0.05
 """A track is an object's face when points taller than `FACE_MIN_M`, off every doorway, lie
 this close to the points it gained in the same sweep."""
@@ -199,6 +204,8 @@ class RidgeVerdict(StrEnum):
     """A straight line across a doorway of the robot's map."""
     CABLE = "cable"
     """A thin ridge that is not a straight line across a doorway."""
+    SURFACE = "surface"
+    """Not a ridge: a step up to a low flat surface off a doorway (a rug's edge)."""
     FACE = "face"
     """Not a ridge: the bottom of something taller (its points rise out of the ridge band where
     they are, out of a doorway), which no ridge detector reports."""
@@ -426,6 +433,10 @@ class RidgeSensor:
         pts = track.points
         if len(pts) >= LINE_MIN_POINTS:
             track.line = RidgeLine.fit(pts[:, :2])
+        in_doorway = any(o.holds(pts[:, :2]).mean() >= DOOR_POINT_SHARE for o in self.openings)
+        if not in_doorway and float(pts[:, 2].max()) <= SURFACE_MAX_M:
+            track.verdict = RidgeVerdict.SURFACE
+            return
         door = self._doorway_of_line(track.line, pts) if track.line is not None else None
         if door is None and (track.line is None or track.line.length_m < DIRECTION_MIN_M):
             door = self._doorway_of_pieces(track)

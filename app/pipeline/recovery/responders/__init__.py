@@ -2,8 +2,7 @@
 
 `RESPONDERS` maps a solution's name (`Solution.name`: the tree name of a BT solution, "manual"
 for every MANUAL one) to the responder that plans it. A BT solution whose tree has no entry here
-(perpendicular_alignment_and_speed) has no responder yet: the controller raises a manual
-intervention saying so.
+has no responder: the controller raises a manual intervention saying so.
 """
 
 from __future__ import annotations
@@ -19,6 +18,7 @@ from app.pipeline.recovery.responders.doorway import DoorwayResponder
 from app.pipeline.recovery.responders.manual import ManualResponder
 from app.pipeline.recovery.responders.retreat import RetreatResponder
 from app.pipeline.recovery.responders.stranding import HighCentredResponder
+from app.pipeline.recovery.responders.surface import SurfaceChangeResponder
 
 
 def default_responders() -> dict[str, Responder]:
@@ -29,6 +29,7 @@ def default_responders() -> dict[str, Responder]:
         HighCentredResponder.name: HighCentredResponder(),
         ManualResponder.name: ManualResponder(),
         RetreatResponder.name: RetreatResponder(),
+        SurfaceChangeResponder.name: SurfaceChangeResponder(),
     }
 
 
@@ -42,5 +43,6 @@ __all__ = [
     "ResponseError",
     "ResponsePlan",
     "RetreatResponder",
+    "SurfaceChangeResponder",
     "default_responders",
 ]
