@@ -277,6 +277,20 @@ class FloorCellKind(AnomalyKind):
         """(cell, index along `route`) where the kind may go, the best first."""
         raise NotImplementedError
 
+    def one_cell(self, entry: AnomalyEntry) -> Cell:
+        """The entry's one cell; ValueError when it has another number of cells."""
+        if len(entry.cells) != 1:
+            raise ValueError(
+                f"{self.label.lower()}: needs exactly one cell, got {len(entry.cells)}"
+            )
+        return entry.cells[0]
+
+    def oracle_cells(
+        self, ctx: KindContext, entry: AnomalyEntry, vertices: Any | None
+    ) -> tuple[Cell, ...] | None:
+        # Its oracle (the kind's cause's) is told the cell it lies on.
+        return entry.cells
+
     def place(self, ctx: KindContext, request: PlacementRequest) -> Placement:
         assert request.cell is not None
         cell = check_request_cell(ctx.grid, request.cell, "cell")

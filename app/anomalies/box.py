@@ -89,13 +89,20 @@ class BoxKind(FloorCellKind):
         return {} if size is None else {"size_m": size}
 
     def sim_spec(self, entry: AnomalyEntry, *, validate_on: GridMap | None = None) -> Box:
-        if len(entry.cells) != 1:
-            raise ValueError(f"box: needs exactly one cell, got {len(entry.cells)}")
         size = entry.param("size_m")
-        spec = Box(cell=entry.cells[0]) if size is None else Box(entry.cells[0], size_m=size)
+        spec = (
+            Box(cell=self.one_cell(entry))
+            if size is None
+            else Box(self.one_cell(entry), size_m=size)
+        )
         if validate_on is not None:
             validate_box(validate_on, spec)
         return spec
+
+    def oracle_cells(
+        self, ctx: KindContext, entry: AnomalyEntry, vertices: Any | None
+    ) -> tuple[Cell, ...] | None:
+        return None  # no oracle knows a box: only the progress checker finds it
 
     def current_cells(
         self, ctx: KindContext, entry: AnomalyEntry, vertices: Any | None

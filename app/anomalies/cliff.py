@@ -72,18 +72,15 @@ class CliffKind(FloorCellKind):
         return {} if depth is None else {"depth_m": depth}
 
     def sim_spec(self, entry: AnomalyEntry, *, validate_on: GridMap | None = None) -> Cliff:
-        if len(entry.cells) != 1:
-            raise ValueError(f"cliff: needs exactly one cell, got {len(entry.cells)}")
         depth = entry.param("depth_m")
-        spec = Cliff(entry.cells[0]) if depth is None else Cliff(entry.cells[0], depth_m=depth)
+        spec = (
+            Cliff(self.one_cell(entry))
+            if depth is None
+            else Cliff(self.one_cell(entry), depth_m=depth)
+        )
         if validate_on is not None:
             validate_cliff(validate_on, spec)
         return spec
-
-    def oracle_cells(
-        self, ctx: KindContext, entry: AnomalyEntry, vertices: Any | None
-    ) -> tuple[Cell, ...] | None:
-        return entry.cells
 
     def cells_ahead(self, ctx: KindContext, route: Sequence[Cell]) -> Iterator[tuple[Cell, int]]:
         # The cells a box may stand on (not the dock, the robot's cell or a doorway: a hole in

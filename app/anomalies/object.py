@@ -55,9 +55,7 @@ class ObjectKind(BoxKind):
         return {"height_m": height}
 
     def sim_spec(self, entry: AnomalyEntry, *, validate_on: GridMap | None = None) -> Box:
-        if len(entry.cells) != 1:
-            raise ValueError(f"object: needs exactly one cell, got {len(entry.cells)}")
-        spec = Box(entry.cells[0], height_m=entry.param("height_m", OBJECT_HEIGHT_M))
+        spec = Box(self.one_cell(entry), height_m=entry.param("height_m", OBJECT_HEIGHT_M))
         if validate_on is not None:
             validate_box(validate_on, spec)
         return spec

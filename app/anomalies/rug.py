@@ -79,17 +79,10 @@ class RugKind(FloorCellKind):
         return {} if height is None else {"height_m": height}
 
     def sim_spec(self, entry: AnomalyEntry, *, validate_on: GridMap | None = None) -> Rug:
-        if len(entry.cells) != 1:
-            raise ValueError(f"rug: needs exactly one cell, got {len(entry.cells)}")
-        spec = Rug(entry.cells[0], height_m=entry.param("height_m", RUG_HEIGHT_M))
+        spec = Rug(self.one_cell(entry), height_m=entry.param("height_m", RUG_HEIGHT_M))
         if validate_on is not None:
             validate_rug(validate_on, spec)
         return spec
-
-    def oracle_cells(
-        self, ctx: KindContext, entry: AnomalyEntry, vertices: Any | None
-    ) -> tuple[Cell, ...] | None:
-        return entry.cells
 
     def cells_ahead(self, ctx: KindContext, route: Sequence[Cell]) -> Iterator[tuple[Cell, int]]:
         # Where a box may stand (not the dock, the robot's cell or a doorway, where a rug's

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import ClassVar
 
 from app.anomalies.base import (
     AnomalyEntry,
@@ -68,17 +68,10 @@ class SlipperyPatchKind(FloorCellKind):
     none_ahead: ClassVar[str] = "type: no cell ahead where the route turns at a wall; give 'cell'"
 
     def sim_spec(self, entry: AnomalyEntry, *, validate_on: GridMap | None = None) -> SlipperyPatch:
-        if len(entry.cells) != 1:
-            raise ValueError(f"slippery patch: needs exactly one cell, got {len(entry.cells)}")
-        spec = SlipperyPatch(entry.cells[0])
+        spec = SlipperyPatch(self.one_cell(entry))
         if validate_on is not None:
             validate_patch(validate_on, spec)
         return spec
-
-    def oracle_cells(
-        self, ctx: KindContext, entry: AnomalyEntry, vertices: Any | None
-    ) -> tuple[Cell, ...] | None:
-        return entry.cells
 
     def cells_ahead(self, ctx: KindContext, route: Sequence[Cell]) -> Iterator[tuple[Cell, int]]:
         return patches_ahead(ctx, route)

@@ -105,6 +105,7 @@ def test_each_kind_is_registered_under_its_one_name():
         "cliff",
         "slippery_patch",
         "object",
+        "rug",
     ]
     fmea_causes = {row["cause"] for row in ROOT_FMEA["rows"]}
     for name, kind in ANOMALY_KINDS.items():
@@ -163,6 +164,7 @@ def test_a_test_kind_is_offered_and_placed_through_the_api(cord, serve, settings
             "cliff",
             "slippery_patch",
             "object",
+            "rug",
             "test_cord",
         ]
         assert kinds[-1] == cord.describe()
