@@ -170,7 +170,9 @@ def test_a_custom_cause_is_answered_when_the_injector_fires_it(client):
 def test_the_trees_a_row_may_name(client):
     trees = {t["name"]: t["responder"] for t in client.get("/api/recovery-trees").json()}
     assert trees["move_cable"] is True and trees["perpendicular_alignment_to_doorway"] is True
-    assert trees["retreat_and_navigate_around"] in (True, False)
+    assert trees["retreat_and_navigate_around"] is True
+    assert trees["perpendicular_alignment_and_speed"] is True
+    assert trees["vacuum_coverage"] is False  # a tree no FMEA row is answered with
     rows = client.get("/api/fmea").json()
     assert {r["solution"]["tree"] for r in rows if r["solution"]["kind"] == "bt"} <= set(trees)
 
