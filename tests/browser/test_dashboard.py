@@ -435,9 +435,9 @@ NEW_KINDS = [
     {"name": "puddle", "label": "Puddle", "placement": "cell", "cells_from": "reachable",
      "max_cells": 1, "auto_place": True, "cause": "wet_floor", "colour": "#0891b2",
      "description": "Spilt water"},
-    {"name": "rug", "label": "Rug", "placement": "straight_run", "cells_from": "reachable",
+    {"name": "runner", "label": "Runner", "placement": "straight_run", "cells_from": "reachable",
      "max_cells": 4, "auto_place": False, "cause": "rug_fringe", "colour": "#7c3aed",
-     "description": "A rug's fringe"},
+     "description": "A runner rug's fringe"},
     {"name": "kick", "label": "Kick", "placement": "none", "cells_from": None,
      "max_cells": 0, "auto_place": False, "cause": "wheels_off_ground", "colour": "#be123c",
      "description": "A kick"},
@@ -482,17 +482,17 @@ def test_kinds_it_has_never_seen_get_working_tools(browser, base_url, kinds):
         page.click("#tool-puddle")
         page.click("#auto-place")
         wait_disarmed(page, "puddle")
-        page.click("#tool-rug")
-        assert page.is_disabled("#auto-place")  # the rug's kind has no auto_place
+        page.click("#tool-runner")
+        assert page.is_disabled("#auto-place")  # the runner's kind has no auto_place
         click_cell(page, [row, col])
         click_cell(page, [row, col + 3])
-        wait_disarmed(page, "rug")
+        wait_disarmed(page, "runner")
         page.click("#tool-kick")
         wait_toast(page, "placed kick")
         assert posted == [
             {"type": "puddle", "cell": [row, col]},
             {"type": "puddle"},
-            {"type": "rug", "start": [row, col], "end": [row, col + 3]},
+            {"type": "runner", "start": [row, col], "end": [row, col + 3]},
             {"type": "kick"},
         ]
         assert watch.problems == []

@@ -533,15 +533,20 @@ def test_a_rug_s_edge_is_a_surface_change_not_a_cable(approach_deg):
     assert distance_to_line(pose, a, b) - GRID.cell_size / 2 > ROBOT_RADIUS_M  # still short
 
 
-def test_a_cable_s_flank_climbs_above_a_rug_s_height_before_it_is_judged():
-    # The rule the surface verdict stands on: judged, a cable has been seen up to its top.
+def test_a_cable_as_low_as_a_rug_is_still_a_cable():
+    # A 14 mm cable reads no higher than a rug's top; what tells them apart is that no two
+    # rows of rays ever see a thin line along wide runs on one sweep. (Met at 45 or 30 degrees
+    # the fake's eight rays a row do not report so low a cable at all, with or without this
+    # rule: a limit of the ridge band's 8 mm floor.)
     x, y = OPEN_SPOT
-    for approach_deg in (90, 45):
-        robot = robot_facing(OPEN_SPOT, math.radians(approach_deg), 0.8)
-        robot.add_cable([(x - 0.3, y), (x + 0.3, y)], CABLE_HEIGHT_M)
-        found = drive(robot, sensor_bank(), 2.5)
-        assert causes(found)[:1] == [Cause.CABLE], approach_deg
-        assert found[0][0].evidence["height_max_m"] > 0.017
+    approach_deg = 90
+    robot = robot_facing(OPEN_SPOT, math.radians(approach_deg), 0.8)
+    robot.add_cable([(x - 0.3, y), (x + 0.3, y)], 0.014)
+    found = drive(robot, sensor_bank(), 2.5)
+    assert causes(found)[:1] == [Cause.CABLE], approach_deg
+    assert found[0][0].evidence["height_max_m"] <= 0.016
+    hit, pose = found[0]
+    assert distance_to_line(pose, np.array([x - 0.3, y]), np.array([x + 0.3, y])) > ROBOT_RADIUS_M
 
 
 def test_stalled_against_a_low_object_the_progress_checker_names_it_and_its_cell():

@@ -88,9 +88,18 @@ the lidar exactly as they hit a ridge's near flank, at the ray's own height ther
 face then reads taller than `FACE_MIN_M` and a cable no longer reads at all."""
 
 SURFACE_MAX_M = 0.016
-"""Off a doorway, a judged track whose points all stay at or below this is a step up to a low
-plateau (a rug 1 cm thick reads 10-14 mm, pitch and noise included), not a ridge: by the time
-a track is judged the far row has climbed a cable's flank to its top (19.5 mm)."""
+"""Off a doorway, a judged track whose points all stay at or below this (a rug 1 cm thick reads
+10-14 mm, pitch and noise included; a cable's flank 19.5 mm at the top, seen at a slant as
+little as 15.5 mm)..."""
+
+PLATEAU_RUN_M = 0.08
+"""...and that two rows of rays have seen on one sweep, each along a run at least this wide,
+at least `PLATEAU_DEPTH_M` apart ahead: a plateau's top under both rows. A thin ridge is under
+one row at a time, and a cable met at a slant crosses a row in 3 cm. Such a track is not judged
+before that (a rug's edge is under the middle row from ~0.17 m) or `JUDGE_BY_M`. Height alone
+took a pushed cable seen at a slant (15.5 mm) for a rug."""
+
+PLATEAU_DEPTH_M = 0.08
 
 FACE_GAP_M = 0.05
 """A track is an object's face when points taller than `FACE_MIN_M`, off every doorway, lie
@@ -125,6 +134,8 @@ class RidgeTrack:
     last_seen: float
     sweeps: list[np.ndarray] = field(default_factory=list)
     """Per counting sweep, the (k, 3) world points raised on neighbouring rays."""
+    plateau: bool = False
+    """Two rows have seen it on one sweep along wide runs (`PLATEAU_RUN_M`)."""
     run: int = 0
     """Consecutive counting sweeps up to the latest."""
     confirmed: bool = False
@@ -221,6 +232,7 @@ class RidgeSensor:
             track.run = track.run + 1 if consecutive else 1
             track.last_seen = now
             track.sweeps.append(np.concatenate(groups))
+            track.plateau = track.plateau or _two_wide_rows(groups, obs.pose)
             track.confirmed = track.confirmed or track.run >= MIN_SWEEPS
             face = _min_distance(track.sweeps[-1][:, :2], tall) <= FACE_GAP_M
             if track.verdict is None and face:
@@ -249,7 +261,10 @@ class RidgeSensor:
             return False
         # In a doorway no object is told from a threshold (see `tall_points`): no need to wait.
         in_doorway = any(o.holds(pts).mean() >= DOOR_POINT_SHARE for o in self.openings)
-        return in_doorway or nearest <= FACE_HOLD_M
+        if in_doorway:
+            return True
+        low = float(track.points[:, 2].max()) <= SURFACE_MAX_M
+        return nearest <= FACE_HOLD_M and (track.plateau or not low)
 
     @staticmethod
     def raised_groups(profile: FloorProfile) -> list[np.ndarray]:
@@ -273,7 +288,8 @@ class RidgeSensor:
         if len(pts) >= LINE_MIN_POINTS:
             track.line = RidgeLine.fit(pts[:, :2])
         in_doorway = any(o.holds(pts[:, :2]).mean() >= DOOR_POINT_SHARE for o in self.openings)
-        if not in_doorway and float(pts[:, 2].max()) <= SURFACE_MAX_M:
+        low = float(pts[:, 2].max()) <= SURFACE_MAX_M
+        if not in_doorway and low and track.plateau:
             track.verdict = RidgeVerdict.SURFACE
             return
         door = self._doorway_of_line(track.line, pts) if track.line is not None else None
@@ -381,6 +397,20 @@ class FiredTracks:
 
     def mark(self, track: RidgeTrack) -> None:
         self._ids.add(track.track_id)
+
+
+def _two_wide_rows(groups: list[np.ndarray], pose: Pose2D) -> bool:
+    """Two of a sweep's raised runs each at least `PLATEAU_RUN_M` wide, at least
+    `PLATEAU_DEPTH_M` apart ahead of the robot (two rows of rays over one flat top)."""
+    heading = np.array([math.cos(pose.yaw), math.sin(pose.yaw)])
+    side = np.array([-heading[1], heading[0]])
+    wide = []
+    for g in groups:
+        rel = g[:, :2] - np.array([pose.x, pose.y])
+        lateral = rel @ side
+        if float(lateral.max() - lateral.min()) >= PLATEAU_RUN_M:
+            wide.append(float(np.median(rel @ heading)))
+    return bool(wide) and max(wide) - min(wide) >= PLATEAU_DEPTH_M
 
 
 def distance_ahead(pose: Pose2D, xy: np.ndarray) -> np.ndarray:
