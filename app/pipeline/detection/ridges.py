@@ -19,7 +19,7 @@ from enum import StrEnum
 import numpy as np
 
 from app.geometry import ROBOT_RADIUS_M
-from app.maps import Cell, Doorway, GridMap, find_doorways
+from app.maps import Cell, Doorway, GridMap, cells_within, find_doorways
 from app.pipeline.detection.base import Cause, Detection, Observation
 from app.pipeline.detection.floor import (
     LIDAR_WALL_CLEARANCE_M,
@@ -101,6 +101,10 @@ took a pushed cable seen at a slant (15.5 mm) for a rug."""
 
 PLATEAU_DEPTH_M = 0.08
 
+SAME_SURFACE_SHARE = 0.6
+"""A low track with at least this share of its points within a cell of a surface judged before
+is that surface again (met from close by while crossing it, no plateau fits under two rows)."""
+
 FACE_GAP_M = 0.05
 """A track is an object's face when points taller than `FACE_MIN_M`, off every doorway, lie
 this close to the points it gained in the same sweep."""
@@ -173,10 +177,14 @@ class RidgeSensor:
         self.tracks: list[RidgeTrack] = []
         self._next_id = 1
         self._last_sweep: float | None = None
+        self.surfaces: set[Cell] = set()
+        """Cells of every surface judged so far: a low track there later (seen from close by,
+        while crossing it, where no plateau fits under two rows) is the same surface."""
 
     def reset(self) -> None:
         self.tracks = []
         self._last_sweep = None
+        self.surfaces = set()
 
     def update(self, obs: Observation) -> list[RidgeTrack]:
         """Read the observation's sweep (once) and return the live tracks.
@@ -289,8 +297,9 @@ class RidgeSensor:
             track.line = RidgeLine.fit(pts[:, :2])
         in_doorway = any(o.holds(pts[:, :2]).mean() >= DOOR_POINT_SHARE for o in self.openings)
         low = float(pts[:, 2].max()) <= SURFACE_MAX_M
-        if not in_doorway and low and track.plateau:
+        if not in_doorway and low and (track.plateau or self._on_known_surface(pts)):
             track.verdict = RidgeVerdict.SURFACE
+            self.surfaces |= set(self.cells_of(pts))
             return
         door = self._doorway_of_line(track.line, pts) if track.line is not None else None
         if door is None and (track.line is None or track.line.length_m < DIRECTION_MIN_M):
@@ -339,6 +348,13 @@ class RidgeSensor:
             if line_angle(line.yaw, opening.yaw) <= DOOR_ANGLE_TOL_RAD:
                 return opening.doorway
         return None
+
+    def _on_known_surface(self, pts: np.ndarray) -> bool:
+        if not self.surfaces:
+            return False
+        near = cells_within(self.surfaces, 1)
+        cells = [self.grid.world_to_cell(float(x), float(y)) for x, y in pts[:, :2]]
+        return sum(c in near for c in cells) >= SAME_SURFACE_SHARE * len(cells)
 
     def cells_of(self, pts: np.ndarray) -> tuple[Cell, ...]:
         """The in-bounds map cells the points fall in, sorted."""
