@@ -482,11 +482,14 @@ OBJECT_HEIGHT_M = 0.06
 """The sim's object: too tall to climb, under the lidar."""
 
 
-def object_across(spot: tuple[float, float], depth_m: float = 0.2) -> tuple[np.ndarray, ...]:
-    """Ends of a low object's centre line, 0.2 m wide across the robot's path, its near face
-    at `spot`."""
+def object_across(
+    spot: tuple[float, float], depth_m: float = 0.2, width_m: float = 0.22
+) -> tuple[np.ndarray, ...]:
+    """Ends of the centre line of a block `width_m` wide across the robot's path (the fake's
+    block is rounded: it reaches `depth_m / 2` past the line's ends), its near face at `spot`."""
     x, y = spot
-    return np.array([x - 0.1, y + depth_m / 2]), np.array([x + 0.1, y + depth_m / 2])
+    half = max(width_m / 2 - depth_m / 2, 0.005)
+    return np.array([x - half, y + depth_m / 2]), np.array([x + half, y + depth_m / 2])
 
 
 @pytest.mark.parametrize("approach_deg", [90, 60])
@@ -522,7 +525,7 @@ def test_a_rug_s_edge_is_a_surface_change_not_a_cable(approach_deg):
     # A mat 1 cm thick, one cell deep, across the robot's path: the array sees a step up to a
     # plateau that never reads as high as a cable.
     robot = robot_facing(OPEN_SPOT, math.radians(approach_deg), 0.9)
-    a, b = object_across(OPEN_SPOT, depth_m=GRID.cell_size)
+    a, b = object_across(OPEN_SPOT, depth_m=GRID.cell_size, width_m=0.55)
     robot.add_block(a, b, 0.010, GRID.cell_size)
     found = drive(robot, sensor_bank(), 2.0, planned=((19, 14), (20, 14), (21, 14)))
     assert causes(found)[:1] == [Cause.SMALL_SURFACE_CHANGE], causes(found)

@@ -87,6 +87,12 @@ the lidar exactly as they hit a ridge's near flank, at the ray's own height ther
 0.22 m the row is above any cable (it dips 0.07 m over 0.35 m: 0.07 - 0.2 * 0.21 = 28 mm), so a
 face then reads taller than `FACE_MIN_M` and a cable no longer reads at all."""
 
+OBJECT_WIDTH_MAX_M = 0.28
+"""...unless one of its sweeps saw it raised along a run wider than this: wider than any object
+(a box is at most 0.75 of a 0.35 m cell, the object kind 0.22 m), so not a face. A cable met
+square on spans the whole array (0.38 m): it is judged as soon as before, and reported farther
+out (holding those cost a person's help in the custom_house cable run)."""
+
 SURFACE_MAX_M = 0.016
 """Off a doorway, a judged track whose points all stay at or below this (a rug 1 cm thick reads
 10-14 mm, pitch and noise included; a cable's flank 19.5 mm at the top, seen at a slant as
@@ -140,6 +146,8 @@ class RidgeTrack:
     """Per counting sweep, the (k, 3) world points raised on neighbouring rays."""
     plateau: bool = False
     """Two rows have seen it on one sweep along wide runs (`PLATEAU_RUN_M`)."""
+    wide: bool = False
+    """A sweep saw it along a run wider than any object (`OBJECT_WIDTH_MAX_M`)."""
     run: int = 0
     """Consecutive counting sweeps up to the latest."""
     confirmed: bool = False
@@ -215,7 +223,7 @@ class RidgeSensor:
             obstacles=obstacles,
         )
         self.tracks = [t for t in self.tracks if now - t.last_seen <= TRACK_FORGET_S]
-        tall = self.tall_points(profile)
+        tall: np.ndarray | None = None  # made only when an unjudged track needs it
         joined: dict[int, list[np.ndarray]] = {}
         for group in self.raised_groups(profile):
             track = next(
@@ -241,10 +249,13 @@ class RidgeSensor:
             track.last_seen = now
             track.sweeps.append(np.concatenate(groups))
             track.plateau = track.plateau or _two_wide_rows(groups, obs.pose)
+            track.wide = track.wide or max(_width(g, obs.pose) for g in groups) > OBJECT_WIDTH_MAX_M
             track.confirmed = track.confirmed or track.run >= MIN_SWEEPS
-            face = _min_distance(track.sweeps[-1][:, :2], tall) <= FACE_GAP_M
-            if track.verdict is None and face:
-                track.verdict = RidgeVerdict.FACE
+            if track.verdict is None:
+                if tall is None:
+                    tall = self.tall_points(profile)
+                if _min_distance(track.sweeps[-1][:, :2], tall) <= FACE_GAP_M:
+                    track.verdict = RidgeVerdict.FACE
             if track.verdict is None and track.confirmed and self._ready(track, obs):
                 self._judge(track)
         return self.tracks
@@ -272,7 +283,7 @@ class RidgeSensor:
         if in_doorway:
             return True
         low = float(track.points[:, 2].max()) <= SURFACE_MAX_M
-        return nearest <= FACE_HOLD_M and (track.plateau or not low)
+        return (nearest <= FACE_HOLD_M or track.wide) and (track.plateau or not low)
 
     @staticmethod
     def raised_groups(profile: FloorProfile) -> list[np.ndarray]:
@@ -415,18 +426,24 @@ class FiredTracks:
         self._ids.add(track.track_id)
 
 
+def _width(group: np.ndarray, pose: Pose2D) -> float:
+    """How wide a raised run is across the robot's heading."""
+    lateral = (group[:, :2] - np.array([pose.x, pose.y])) @ np.array(
+        [-math.sin(pose.yaw), math.cos(pose.yaw)]
+    )
+    return float(lateral.max() - lateral.min())
+
+
 def _two_wide_rows(groups: list[np.ndarray], pose: Pose2D) -> bool:
     """Two of a sweep's raised runs each at least `PLATEAU_RUN_M` wide, at least
     `PLATEAU_DEPTH_M` apart ahead of the robot (two rows of rays over one flat top)."""
     heading = np.array([math.cos(pose.yaw), math.sin(pose.yaw)])
-    side = np.array([-heading[1], heading[0]])
-    wide = []
-    for g in groups:
-        rel = g[:, :2] - np.array([pose.x, pose.y])
-        lateral = rel @ side
-        if float(lateral.max() - lateral.min()) >= PLATEAU_RUN_M:
-            wide.append(float(np.median(rel @ heading)))
-    return bool(wide) and max(wide) - min(wide) >= PLATEAU_DEPTH_M
+    ahead = [
+        float(np.median((g[:, :2] - np.array([pose.x, pose.y])) @ heading))
+        for g in groups
+        if _width(g, pose) >= PLATEAU_RUN_M
+    ]
+    return bool(ahead) and max(ahead) - min(ahead) >= PLATEAU_DEPTH_M
 
 
 def distance_ahead(pose: Pose2D, xy: np.ndarray) -> np.ndarray:
