@@ -279,8 +279,7 @@ class RidgeSensor:
         if len(pts) < LINE_MIN_POINTS or RidgeLine.fit(pts).length_m < JUDGE_LENGTH_M:
             return False
         # In a doorway no object is told from a threshold (see `tall_points`): no need to wait.
-        in_doorway = any(o.holds(pts).mean() >= DOOR_POINT_SHARE for o in self.openings)
-        if in_doorway:
+        if self._in_doorway(pts):
             return True
         low = float(track.points[:, 2].max()) <= SURFACE_MAX_M
         return (nearest <= FACE_HOLD_M or track.wide) and (track.plateau or not low)
@@ -306,9 +305,8 @@ class RidgeSensor:
         pts = track.points
         if len(pts) >= LINE_MIN_POINTS:
             track.line = RidgeLine.fit(pts[:, :2])
-        in_doorway = any(o.holds(pts[:, :2]).mean() >= DOOR_POINT_SHARE for o in self.openings)
         low = float(pts[:, 2].max()) <= SURFACE_MAX_M
-        if not in_doorway and low and (track.plateau or self._on_known_surface(pts)):
+        if low and not self._in_doorway(pts) and (track.plateau or self._on_known_surface(pts)):
             track.verdict = RidgeVerdict.SURFACE
             self.surfaces |= set(self.cells_of(pts))
             return
@@ -359,6 +357,10 @@ class RidgeSensor:
             if line_angle(line.yaw, opening.yaw) <= DOOR_ANGLE_TOL_RAD:
                 return opening.doorway
         return None
+
+    def _in_doorway(self, pts: np.ndarray) -> bool:
+        """Most of the points (`DOOR_POINT_SHARE`) lie in one doorway's opening."""
+        return any(o.holds(pts[:, :2]).mean() >= DOOR_POINT_SHARE for o in self.openings)
 
     def _on_known_surface(self, pts: np.ndarray) -> bool:
         if not self.surfaces:
