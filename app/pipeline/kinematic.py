@@ -252,13 +252,17 @@ class KinematicRobot:
         return self.wheels_dropped
 
     def cliff_sensors(self) -> CliffScan:
-        """Each sensor reads its mount height over floor, its range over a cell of `holes`
-        (the robot's tilt is not applied: a tipped fake reads as if upright)."""
-        c, s = math.cos(self._yaw), math.sin(self._yaw)
-        ranges = []
-        for x, y, z in CLIFF_SENSOR_POSITIONS:
-            cell = self.grid.world_to_cell(self._x + c * x - s * y, self._y + s * x + c * y)
-            ranges.append(CLIFF_SENSOR_RANGE_M if cell in self.holes else z)
+        """Each sensor's ray down the body's -z to the flat floor, at the robot's tilt and
+        pitch; nothing within reach over a cell of `holes` or when the ray points up."""
+        rot = self._body_to_world()
+        down = -rot[:, 2]
+        origin, ranges = np.array([self._x, self._y, BODY_ORIGIN_HEIGHT_M]), []
+        for position in CLIFF_SENSOR_POSITIONS:
+            x, y, z = rot @ np.asarray(position) + origin
+            reach = z / -down[2] if down[2] < 0.0 else math.inf
+            if self.grid.world_to_cell(x, y) in self.holes or reach > CLIFF_SENSOR_RANGE_M:
+                reach = CLIFF_SENSOR_RANGE_M
+            ranges.append(float(reach))
         return CliffScan(CLIFF_SENSOR_POSITIONS, tuple(ranges), CLIFF_SENSOR_RANGE_M)
 
     def motor_loads(self) -> MotorLoads:

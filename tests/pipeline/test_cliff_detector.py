@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from app.maps import GridMap
 from app.pipeline.detection.base import Cause, Observation
-from app.pipeline.detection.cliff import CLEAR_TICKS, CliffDetector
+from app.pipeline.detection.cliff import CLEAR_TICKS, DROP_M, CliffDetector, depth_below_floor
 from app.pipeline.kinematic import KinematicRobot
-from app.pipeline.robot_io import CLIFF_SENSOR_POSITIONS, Pose2D
+from app.pipeline.robot_io import CLIFF_SENSOR_POSITIONS, CliffScan, Pose2D
 
 ROOM = GridMap.from_text(
     "\n".join(["#########", "#D......#", "#.......#", "#.......#", "#########"])
@@ -77,3 +79,32 @@ def test_without_the_cliff_sensors_it_refuses():
     obs = Observation.read(robot_at((2, 2)), ROOM, tick=0)
     with pytest.raises(ValueError, match="sensing=True"):
         CliffDetector(ROOM).detect(obs)
+
+
+def pitch_quat(pitch: float) -> tuple[float, float, float, float]:
+    """Nose up by `pitch` (rad): a rotation about the body's y axis, (w, x, y, z)."""
+    return (math.cos(-pitch / 2.0), 0.0, math.sin(-pitch / 2.0), 0.0)
+
+
+def test_a_reading_is_judged_at_the_robots_pitch():
+    level = (0.028,) * 4
+    assert depth_below_floor(CliffScan(CLIFF_SENSOR_POSITIONS, level, 0.1), pitch_quat(0.0)) == (
+        pytest.approx([0.0] * 4, abs=1e-12)
+    )
+    # The wheels up a threshold, nose up 0.21 rad, as the sim reads it at 0.3 m/s: the front
+    # readings lengthen to 0.080-0.088 m and end under 3 cm below the plane through the body
+    # origin, more than DROP_M below it judged level.
+    climbing = CliffScan(CLIFF_SENSOR_POSITIONS, (0.080, 0.088, 0.088, 0.080), 0.1)
+    assert max(depth_below_floor(climbing, pitch_quat(0.21))) < 0.03
+    assert min(depth_below_floor(climbing, pitch_quat(0.0))) > DROP_M
+
+
+def test_a_pitched_robot_rides_without_a_cliff_and_still_finds_a_hole():
+    robot, detector = robot_at((2, 1)), CliffDetector(ROOM)
+    robot.pitch = -0.2  # nose up (the fake pitches nose down for positive angles)
+    obs = Observation.read(robot, ROOM, tick=0, sensing=True)
+    assert obs.cliff is not None and max(obs.cliff.ranges) > 0.04  # longer than level
+    assert drive(robot, detector, 0.5, speed=0.0) == []
+    robot.holes = {(2, 4)}
+    (detection, _), *_ = drive(robot, detector, 3.0)
+    assert detection.cells == ((2, 4),)
