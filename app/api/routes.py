@@ -120,7 +120,7 @@ def replace_fmea(rows: Annotated[list[Any], Body()], service: ServiceDep) -> lis
     """Replace the FMEA table (its rows, as GET lists them). It is kept in the run history
     and answers the live run's detections from its next tick on; each row that changed is an
     `fmea_changed` event of the live run."""
-    return service.replace_fmea(rows)
+    return service.fmea_edits.replace(rows)
 
 
 @router.delete(
@@ -128,7 +128,7 @@ def replace_fmea(rows: Annotated[list[Any], Body()], service: ServiceDep) -> lis
 )
 def reset_fmea(service: ServiceDep) -> list[s.FmeaRow]:
     """Forget the edits: the server's FMEA file (VACUUM_FMEA_PATH) is the table again."""
-    return service.reset_fmea()
+    return service.fmea_edits.reset()
 
 
 @router.patch(
@@ -142,7 +142,7 @@ def patch_fmea(
     cause: str, patch: Annotated[dict[str, Any], Body()], service: ServiceDep
 ) -> s.FmeaRow:
     """Change fields of one row (its solution, say); applied and kept as PUT is."""
-    return service.patch_fmea(cause, patch)
+    return service.fmea_edits.patch(cause, patch)
 
 
 @router.get(
@@ -150,7 +150,7 @@ def patch_fmea(
 )
 def recovery_trees(service: ServiceDep) -> list[s.RecoveryTreeInfo]:
     """The behaviour trees an FMEA row's solution may name."""
-    return service.recovery_trees()
+    return service.fmea_edits.trees()
 
 
 @router.get(

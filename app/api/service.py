@@ -27,7 +27,8 @@ from app.anomalies import ANOMALY_KINDS, PlacementError, PlacementRequest
 from app.anomalies.base import check_request_cell
 from app.api import convert
 from app.api import schemas as s
-from app.api.errors import FIELD_CHARS, InvalidInput, NotFound, WrongState
+from app.api.errors import InvalidInput, NotFound, WrongState
+from app.api.fmea_edits import FmeaEdits
 from app.api.live import (
     LiveRun,
     RunRecord,
@@ -46,9 +47,8 @@ from app.eval.catalog import (
     list_evaluations,
 )
 from app.maps import Doorway, GridMap, MapError
-from app.pipeline.behaviour.recovery_trees import known_tree_names
 from app.pipeline.events import Event, EventBus
-from app.pipeline.recovery.fmea import FmeaError, FmeaTable, changes, patch_row
+from app.pipeline.recovery.fmea import FmeaTable, RowChange
 from app.quoting import quote
 from app.runtime import (
     AnomalyLimitReached,
@@ -59,10 +59,9 @@ from app.runtime import (
     RunEnded,
     RunState,
 )
-from app.runtime.build import load_run_fmea, tree_responders
 from app.runtime.process import RunProcess, warm_up
 from app.scenario import Scenario, ScenarioError
-from app.store import FILE_NAME, RunStore, StoreError
+from app.store import FILE_NAME, RunStore
 from app.view import SceneFrame, frame_from_snapshot
 
 log = logging.getLogger(__name__)
@@ -88,7 +87,8 @@ class RunService:
         """The one bus every run of this service publishes on (the websocket reads it)."""
         self.bus.subscribe(self._record_event)
         self._snapshot_cache: tuple[tuple[object, ...], dict[str, Any]] | None = None
-        self._fmea: FmeaTable | None = None
+        self.fmea_edits = FmeaEdits(settings, self.store, self._lock, self._fmea_changed)
+        """The FMEA table: GET/PUT/PATCH/DELETE /api/fmea and the table each run starts with."""
 
     # -- lifecycle ---------------------------------------------------------------------------
     def start(self) -> None:
@@ -110,7 +110,7 @@ class RunService:
             self._end(record, stopped=not record.run.finished)
         self.store.close()
 
-    # -- maps and FMEA -----------------------------------------------------------------------
+    # -- maps and the FMEA table ------------------------------------------------------------
     def _source(self, name: str) -> str:
         """The source of the map a client names (see MapCatalog.resolve); InvalidInput when
         this server does not serve that name."""
@@ -136,115 +136,23 @@ class RunService:
         ]
 
     def fmea_table(self) -> FmeaTable:
-        """The FMEA table, loaded once (by `start`): the one source for the API and for every
-        run this service starts. The table last edited through the API when the run history
-        holds one, else the file of `settings.fmea_path`. Raises FmeaError when unusable."""
-        table = self._fmea  # once loaded, read without the lock (event-loop handlers call this)
-        if table is not None:
-            return table
-        with self._lock:
-            if self._fmea is None:
-                stored = self._stored_fmea()  # a table of no rows is one too: not `or`
-                self._fmea = (
-                    stored if stored is not None else load_run_fmea(self.settings.fmea_path)
-                )
-            return self._fmea
-
-    def _stored_fmea(self) -> FmeaTable | None:
-        data = self.store.fmea()
-        if data is None:
-            return None
-        try:
-            return FmeaTable.from_dict(
-                data, known_trees=known_tree_names(), where=f"the FMEA table in {self.store.path}"
-            )
-        except FmeaError as exc:
-            # A tree the edit named may be gone from this version: the file still works, and
-            # the stored table stays until the next edit replaces it.
-            log.warning("%s; using %s instead", exc, self.settings.fmea_path)
-            return None
+        """The FMEA table every run this service starts gets (see `FmeaEdits.table`)."""
+        return self.fmea_edits.table()
 
     def fmea(self) -> list[s.FmeaRow]:
-        return [s.FmeaRow.model_validate(r.to_dict()) for r in self.fmea_table()]
+        return self.fmea_edits.rows()
 
-    def recovery_trees(self) -> list[s.RecoveryTreeInfo]:
-        return [
-            s.RecoveryTreeInfo(name=name, responder=planned)
-            for name, planned in tree_responders().items()
-        ]
-
-    def replace_fmea(self, rows: Any) -> list[s.FmeaRow]:
-        """PUT /api/fmea: the whole table, in the form GET lists it."""
+    def _fmea_changed(self, table: FmeaTable, changed: tuple[RowChange, ...]) -> None:
+        """The live run answers its next detection with `table` (FmeaEdits calls this under
+        the service's lock, after saving the edit)."""
+        record = self._current
+        if record is None or record.run.finished or not record.request.pipeline:
+            return
         try:
-            table = FmeaTable.from_dict(
-                {"rows": rows}, known_trees=known_tree_names(), where="the FMEA table"
-            )
-        except FmeaError as exc:
-            raise _invalid_fmea(exc, in_row=False) from None
-        self._apply_fmea(table)
-        return self.fmea()
-
-    def patch_fmea(self, cause: str, patch: Any) -> s.FmeaRow:
-        """PATCH /api/fmea/{cause}: the fields of one row that the body gives."""
-        with self._lock:
-            try:
-                table = patch_row(
-                    self.fmea_table(),
-                    cause,
-                    patch,
-                    known_trees=known_tree_names(),
-                    where="the FMEA table",
-                )
-            except KeyError:
-                causes = ", ".join(r.cause.value for r in self.fmea_table())
-                raise NotFound(
-                    f"cause: the FMEA table has no row for {quote(cause)} (rows: {causes}); "
-                    "PUT /api/fmea adds one",
-                    field="cause",
-                ) from None
-            except FmeaError as exc:
-                raise _invalid_fmea(exc, in_row=True) from None
-            self._apply_fmea(table)
-            row = table.lookup(cause)
-            assert row is not None
-            return s.FmeaRow.model_validate(row.to_dict())
-
-    def reset_fmea(self) -> list[s.FmeaRow]:
-        """DELETE /api/fmea: forget the edits, back to the file of `settings.fmea_path`."""
-        with self._lock:
-            try:
-                table = load_run_fmea(self.settings.fmea_path)
-            except FmeaError as exc:
-                raise WrongState(f"the FMEA file cannot be used: {exc}") from None
-            self._apply_fmea(table, save=False)
-            try:
-                self.store.forget_fmea()
-            except StoreError as exc:
-                raise WrongState(str(exc)) from None
-        return self.fmea()
-
-    def _apply_fmea(self, table: FmeaTable, *, save: bool = True) -> None:
-        """Make `table` the one new runs get and the live run answers its next detection with,
-        saved first (an edit the API confirmed is never lost), and tell the live run's bus
-        what changed. Nothing happens when nothing changed."""
-        with self._lock:
-            changed = changes(self.fmea_table(), table)
-            if not changed:
-                return
-            if save:
-                try:
-                    self.store.save_fmea(table.to_dict())
-                except StoreError as exc:
-                    raise WrongState(str(exc)) from None
-            self._fmea = table
-            record = self._current
-            if record is None or record.run.finished or not record.request.pipeline:
-                return
-            try:
-                self._command(record, "set_fmea", table, tuple(changed))
-            except WrongState:
-                if not record.run.finished:
-                    raise
+            self._command(record, "set_fmea", table, changed)
+        except WrongState:
+            if not record.run.finished:
+                raise
 
     def anomaly_kinds(self) -> list[s.AnomalyKindInfo]:
         return [s.AnomalyKindInfo.model_validate(k.describe()) for k in ANOMALY_KINDS.values()]
@@ -355,10 +263,11 @@ class RunService:
                 started_at=time.time(),
             )
             self._current = record
-            if table is not None and self._fmea is not table:
+            latest = self.fmea_table()
+            if table is not None and latest is not table:
                 # Edited while this run was being built: it starts with the edit, unannounced
                 # (its first tick has not run yet).
-                run.submit("set_fmea", self._fmea)
+                run.submit("set_fmea", latest)
             self.store.begin_run(
                 record.id, number, **self._row(record), scenario=scenario.to_dict()
             )
@@ -694,14 +603,3 @@ class RunService:
         return frame_from_snapshot(
             record.run.grid, record.id, str(api_state(record)), record.run.snapshot
         )
-
-
-def _invalid_fmea(exc: FmeaError, *, in_row: bool) -> InvalidInput:
-    """A 422 naming the request field of an FMEA error: "3.solution.tree" in a table (the PUT
-    body is the list of rows), "solution.tree" in one row (the PATCH body)."""
-    if exc.row is None or in_row:
-        field_name = exc.field or "body"
-    else:
-        field_name = ".".join(str(p) for p in (exc.row, exc.field) if p is not None)
-    # The field may be a key the client made up: only its first characters.
-    return InvalidInput(str(exc), field=field_name[:FIELD_CHARS])
