@@ -176,7 +176,8 @@ def test_a_cable_lying_through_a_thresholded_doorway_is_moved_before_the_crossin
     reason="open: once the cable is gone, the square-on crossing of the door's upper lane "
     "westward strands on the ridge twice (the robot's rim touches the jamb on its right: the "
     "lane's clearance is 0 m) and a person's lifts get it through; the lower lane westward and "
-    "the upper lane eastward cross cleanly on this map",
+    "the upper lane eastward cross cleanly on this map. The follower's shift of waypoints off "
+    "walls gains nothing on a text map's 0.35 m clearance pixels (see docs/pipeline.md)",
 )
 def test_the_crossing_after_the_cable_is_moved_does_not_strand(cable_through_thresholded_door):
     crossings = records(cable_through_thresholded_door, "doorway_boundary")
