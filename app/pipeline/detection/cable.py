@@ -22,15 +22,17 @@ import numpy as np
 from app.geometry import ROBOT_RADIUS_M
 from app.maps import Cell, GridMap, cells_along
 from app.pipeline.detection.base import Cause, Detection, Observation
-from app.pipeline.detection.ridges import (
+from app.pipeline.detection.ridge_reports import (
     ROUTE_LOOKAHEAD_CELLS,
     FiredTracks,
+    on_route,
+    ridge_detection,
+)
+from app.pipeline.detection.ridges import (
     RidgeLine,
     RidgeSensor,
     RidgeTrack,
     RidgeVerdict,
-    on_route,
-    ridge_detection,
 )
 from app.pipeline.robot_io import BODY_ORIGIN_HEIGHT_M, FloorScan
 

@@ -12,13 +12,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from app.pipeline.detection.base import Cause, Detection, Observation
-from app.pipeline.detection.ridges import (
+from app.pipeline.detection.ridge_reports import (
     ROUTE_LOOKAHEAD_CELLS,
     FiredTracks,
-    RidgeSensor,
-    RidgeVerdict,
     on_route,
     ridge_detection,
+)
+from app.pipeline.detection.ridges import (
+    RidgeSensor,
+    RidgeVerdict,
 )
 
 
