@@ -248,8 +248,9 @@ class RidgeSensor:
             track.run = track.run + 1 if consecutive else 1
             track.last_seen = now
             track.sweeps.append(np.concatenate(groups))
-            track.plateau = track.plateau or _two_wide_rows(groups, obs.pose)
-            track.wide = track.wide or max(_width(g, obs.pose) for g in groups) > OBJECT_WIDTH_MAX_M
+            widths = [_width(g, obs.pose) for g in groups]
+            track.plateau = track.plateau or _two_wide_rows(groups, widths, obs.pose)
+            track.wide = track.wide or max(widths) > OBJECT_WIDTH_MAX_M
             track.confirmed = track.confirmed or track.run >= MIN_SWEEPS
             if track.verdict is None:
                 if tall is None:
@@ -383,14 +384,14 @@ def _width(group: np.ndarray, pose: Pose2D) -> float:
     return float(lateral.max() - lateral.min())
 
 
-def _two_wide_rows(groups: list[np.ndarray], pose: Pose2D) -> bool:
-    """Two of a sweep's raised runs each at least `PLATEAU_RUN_M` wide, at least
-    `PLATEAU_DEPTH_M` apart ahead of the robot (two rows of rays over one flat top)."""
+def _two_wide_rows(groups: list[np.ndarray], widths: list[float], pose: Pose2D) -> bool:
+    """Two of a sweep's raised runs (`widths` their `_width`s) each at least `PLATEAU_RUN_M`
+    wide, at least `PLATEAU_DEPTH_M` apart ahead of the robot (two rows over one flat top)."""
     heading = np.array([math.cos(pose.yaw), math.sin(pose.yaw)])
     ahead = [
         float(np.median((g[:, :2] - np.array([pose.x, pose.y])) @ heading))
-        for g in groups
-        if _width(g, pose) >= PLATEAU_RUN_M
+        for g, width in zip(groups, widths, strict=True)
+        if width >= PLATEAU_RUN_M
     ]
     return bool(ahead) and max(ahead) - min(ahead) >= PLATEAU_DEPTH_M
 
