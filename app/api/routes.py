@@ -88,7 +88,7 @@ def maps(service: ServiceDep) -> list[s.MapInfo]:
 
 @router.get("/fmea", response_model=list[s.FmeaRow], tags=["meta"], responses=_errors())
 async def fmea(service: ServiceDep) -> list[s.FmeaRow]:
-    return service.fmea()
+    return service.fmea_edits.rows()
 
 
 # The FMEA bodies are checked by the FMEA parser, not pydantic, so that every error names the

@@ -139,9 +139,6 @@ class RunService:
         """The FMEA table every run this service starts gets (see `FmeaEdits.table`)."""
         return self.fmea_edits.table()
 
-    def fmea(self) -> list[s.FmeaRow]:
-        return self.fmea_edits.rows()
-
     def _fmea_changed(self, table: FmeaTable, changed: tuple[RowChange, ...]) -> None:
         """The live run answers its next detection with `table` (FmeaEdits calls this under
         the service's lock, after saving the edit)."""
@@ -453,7 +450,7 @@ class RunService:
 
     def inject_detection(self, request: s.DetectionRequest) -> s.DetectionAccepted:
         record = self._require(live=True)
-        causes = [row.cause for row in self.fmea()]
+        causes = [row.cause.value for row in self.fmea_table()]
         if request.cause not in causes:
             raise InvalidInput(
                 f"cause: unknown cause {quote(request.cause)} (known: {', '.join(causes)})",
